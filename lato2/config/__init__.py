@@ -1,0 +1,67 @@
+"""Validated params.yaml. Every knob of every stage lives in one of these sections."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import Field, ValidationError, model_validator
+
+from lato2.config.base import Section
+from lato2.config.grid import GridConfig
+from lato2.config.ingest import IngestConfig
+from lato2.config.metrics import MetricsConfig
+from lato2.config.sample import SampleConfig
+from lato2.config.split import SplitConfig
+from lato2.config.synth import SynthConfig
+
+
+class ParamsError(ValueError):
+    """A params file that fails validation; the message names each dotted key and why."""
+
+
+class Params(Section):
+    seed: int = Field(0, ge=0)
+    ingest: IngestConfig = IngestConfig()
+    synth: SynthConfig = SynthConfig()
+    sample: SampleConfig = SampleConfig()
+    grid: GridConfig = GridConfig()
+    split: SplitConfig = SplitConfig()
+    metrics: MetricsConfig = MetricsConfig()
+
+    @model_validator(mode="after")
+    def _grids(self) -> Params:
+        if self.grid.latent_res > self.grid.fine_res:
+            raise ValueError("grid.latent_res must be <= grid.fine_res")
+        return self
+
+
+def _format(exc: ValidationError, source: str) -> str:
+    lines = [f"invalid params in {source}:"]
+    for err in exc.errors():
+        key = ".".join(str(p) for p in err["loc"]) or "<root>"
+        got = repr(err.get("input"))
+        got = got if len(got) <= 60 else got[:57] + "..."
+        lines.append(f"  {key}: {err['msg']} (got {got})")
+    return "\n".join(lines)
+
+
+def parse_params(data: dict[str, Any] | None, source: str = "<dict>") -> Params:
+    try:
+        return Params.model_validate(data or {})
+    except ValidationError as exc:
+        raise ParamsError(_format(exc, source)) from None
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    path = Path(path)
+    if not path.exists():
+        raise ParamsError(f"params file not found: {path}")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ParamsError(f"{path} is not valid YAML: {exc}") from None
+    if data is not None and not isinstance(data, dict):
+        raise ParamsError(f"{path}: top level must be a mapping")
+    return parse_params(data, str(path))

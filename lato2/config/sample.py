@@ -1,0 +1,21 @@
+from __future__ import annotations
+
+from pydantic import Field, field_validator
+
+from lato2.config.base import Section
+
+
+class SampleConfig(Section):
+    """VDF point sampling into Zarr shards."""
+
+    num_points: int = Field(8192, gt=0, description="per mesh; split in four equal parts")
+    normalize_vdf: bool = True
+    meshes_per_shard: int = Field(64, ge=1)
+    workers: int = Field(2, ge=1)
+
+    @field_validator("num_points")
+    @classmethod
+    def _divisible_by_four(cls, v: int) -> int:
+        if v % 4:
+            raise ValueError("must be a multiple of 4 (four equal sampling modes)")
+        return v

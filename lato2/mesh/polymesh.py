@@ -1,0 +1,109 @@
+"""Polygon mesh container shared by every stage.
+
+Faces are stored flat (``face_index`` + ``face_size``) so that quads and n-gons survive every
+step: the artist's polygon edges are the ground truth the T-VAE learns, and a triangulated
+mesh would add diagonals that were never authored.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PolyMesh:
+    vertices: np.ndarray  # [V,3] float64
+    face_index: np.ndarray  # [sum(face_size)] int64, polygons concatenated
+    face_size: np.ndarray  # [F] int64, sides of each polygon (>= 3)
+
+    def __post_init__(self) -> None:
+        v = np.ascontiguousarray(self.vertices, dtype=np.float64).reshape(-1, 3)
+        fi = np.ascontiguousarray(self.face_index, dtype=np.int64).reshape(-1)
+        fs = np.ascontiguousarray(self.face_size, dtype=np.int64).reshape(-1)
+        if int(fs.sum()) != fi.size:
+            raise ValueError(f"face_size sums to {int(fs.sum())} but face_index has {fi.size}")
+        if fs.size and fs.min() < 3:
+            raise ValueError("every polygon needs at least 3 corners")
+        if fi.size and (fi.min() < 0 or fi.max() >= len(v)):
+            raise ValueError("face index out of range")
+        object.__setattr__(self, "vertices", v)
+        object.__setattr__(self, "face_index", fi)
+        object.__setattr__(self, "face_size", fs)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_polygons(cls, vertices: np.ndarray, polygons: Iterable[Sequence[int]]) -> PolyMesh:
+        polys = [np.asarray(p, dtype=np.int64).reshape(-1) for p in polygons]
+        if polys:
+            fi = np.concatenate(polys)
+            fs = np.array([len(p) for p in polys], dtype=np.int64)
+        else:
+            fi = np.zeros(0, np.int64)
+            fs = np.zeros(0, np.int64)
+        return cls(np.asarray(vertices, dtype=np.float64), fi, fs)
+
+    @classmethod
+    def from_triangles(cls, vertices: np.ndarray, faces: np.ndarray) -> PolyMesh:
+        faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+        return cls(vertices, faces.reshape(-1), np.full(len(faces), 3, np.int64))
+
+    # ------------------------------------------------------------------ views
+    @property
+    def num_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def num_faces(self) -> int:
+        return len(self.face_size)
+
+    @property
+    def face_offsets(self) -> np.ndarray:
+        """[F+1] start of each polygon in ``face_index``."""
+        return np.concatenate([[0], np.cumsum(self.face_size)]).astype(np.int64)
+
+    def polygons(self) -> list[np.ndarray]:
+        return np.split(self.face_index, self.face_offsets[1:-1]) if self.num_faces else []
+
+    def counts(self) -> dict[str, int]:
+        fs = self.face_size
+        return {
+            "num_tri": int((fs == 3).sum()),
+            "num_quad": int((fs == 4).sum()),
+            "num_ngon": int((fs > 4).sum()),
+        }
+
+    def half_edges(self) -> np.ndarray:
+        """[sum(face_size),2] directed boundary edges (a->b) of every polygon, in winding order."""
+        a = self.face_index
+        nxt = np.arange(a.size) + 1
+        ends = self.face_offsets[1:] - 1
+        nxt[ends] = self.face_offsets[:-1]
+        return np.stack([a, a[nxt]], axis=1) if a.size else np.zeros((0, 2), np.int64)
+
+    def edges(self) -> np.ndarray:
+        """Unique undirected polygon edges, int64 [E,2], i<j, sorted lexicographically."""
+        he = self.half_edges()
+        if not len(he):
+            return np.zeros((0, 2), np.int64)
+        e = np.sort(he, axis=1)
+        e = e[e[:, 0] != e[:, 1]]
+        return np.unique(e, axis=0)
+
+    def triangulate(self) -> tuple[np.ndarray, np.ndarray]:
+        """Fan triangulation: (triangles [T,3] int64, polygon id per triangle [T] int64)."""
+        fs = self.face_size
+        if not fs.size:
+            return np.zeros((0, 3), np.int64), np.zeros(0, np.int64)
+        ntri = fs - 2
+        poly_id = np.repeat(np.arange(len(fs)), ntri)
+        start = np.repeat(self.face_offsets[:-1], ntri)
+        k = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
+        fi = self.face_index
+        tris = np.stack([fi[start], fi[start + k + 1], fi[start + k + 2]], axis=1)
+        return tris, poly_id
+
+    def with_vertices(self, vertices: np.ndarray) -> PolyMesh:
+        return PolyMesh(vertices, self.face_index, self.face_size)

@@ -1,0 +1,27 @@
+"""The ``lato2`` command: one sub-command per pipeline stage (see dvc.yaml)."""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    name="lato2",
+    help="LATO.2 pipeline stages. Each is a thin layer over the importable lato2 package.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+
+def _register() -> None:
+    # Each stage module exposes `register(app)`; listed in DAG order.
+    from pipeline import ingest, sample, synth
+
+    for mod in (ingest, synth, sample):
+        mod.register(app)
+
+
+_register()
+
+if __name__ == "__main__":  # pragma: no cover
+    app()

@@ -1,0 +1,5 @@
+"""Placeholder; the ingest stage helper replaces this file."""
+
+
+def register(app) -> None:
+    pass

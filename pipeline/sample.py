@@ -1,0 +1,5 @@
+"""Placeholder; the sample stage helper replaces this file."""
+
+
+def register(app) -> None:
+    pass
