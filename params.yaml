@@ -1,0 +1,42 @@
+# Default (embedded CPU) scale. Every knob lives here; lato2/config validates it.
+# Paper scale: lato2 params apply-profile profiles/paper.yaml  (see README).
+seed: 0
+ingest:
+  extensions:
+  - .obj
+  - .ply
+  - .off
+  - .stl
+  - .glb
+  - .gltf
+  merge_close_vertices: true
+  merge_threshold: 1.0e-06
+  remove_duplicates: true
+  remove_degenerate: true
+  remove_unreferenced: true
+  repair_non_manifold: true
+  drop_small_components: false
+  min_component_fraction: 0.01
+  min_vertices: 4
+  max_vertices: 20000
+  max_file_mb: 256.0
+  max_reject_fraction: 0.5
+  workers: 2
+synth:
+  count: 200
+  max_vertices: 4000
+  workers: 2
+sample:
+  num_points: 8192
+  normalize_vdf: true
+  meshes_per_shard: 64
+  workers: 2
+grid:
+  fine_res: 128
+  latent_res: 16
+split:
+  val_fraction: 0.1
+  test_fraction: 0.1
+metrics:
+  num_points: 10000
+

@@ -1,0 +1,97 @@
+"""params.yaml validation: bad values fail at once with the dotted key and the reason."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from lato2.config import Params, ParamsError, load_params, parse_params
+from lato2.config.profile import apply_profile, deep_merge
+from pipeline.cli import app
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_repo_params_are_valid() -> None:
+    load_params(ROOT / "params.yaml")
+
+
+def _leaf_keys(model: type, prefix: str = "") -> set[str]:
+    keys = set()
+    for name, field in model.model_fields.items():
+        ann = field.annotation
+        if isinstance(ann, type) and hasattr(ann, "model_fields"):
+            keys |= _leaf_keys(ann, f"{prefix}{name}.")
+        else:
+            keys.add(prefix + name)
+    return keys
+
+
+def _yaml_keys(d: dict, prefix: str = "") -> set[str]:
+    out = set()
+    for k, v in d.items():
+        out |= _yaml_keys(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k}
+    return out
+
+
+def test_params_yaml_holds_every_knob() -> None:
+    data = yaml.safe_load((ROOT / "params.yaml").read_text())
+    missing = _leaf_keys(Params) - _yaml_keys(data)
+    assert not missing, f"params.yaml lacks: {sorted(missing)}"
+
+
+@pytest.mark.parametrize(
+    "bad, key, reason",
+    [
+        ({"sample": {"num_points": 10}}, "sample.num_points", "multiple of 4"),
+        ({"sample": {"num_points": -4}}, "sample.num_points", "greater than 0"),
+        ({"grid": {"fine_res": 100}}, "grid.fine_res", "power of two"),
+        ({"grid": {"fine_res": 8, "latent_res": 16}}, "latent_res", "<= grid.fine_res"),
+        ({"ingest": {"workers": 0}}, "ingest.workers", "greater than or equal to 1"),
+        ({"ingest": {"merge_threshold": "x"}}, "ingest.merge_threshold", "valid number"),
+        ({"sampel": {}}, "sampel", "Extra inputs"),
+        ({"sample": {"nmu_points": 4}}, "sample.nmu_points", "Extra inputs"),
+        ({"split": {"val_fraction": 0.6, "test_fraction": 0.5}}, "split", "< 1"),
+    ],
+)
+def test_bad_value_names_key_and_reason(bad: dict, key: str, reason: str) -> None:
+    with pytest.raises(ParamsError) as exc:
+        parse_params(bad)
+    msg = str(exc.value)
+    assert key in msg and reason in msg, msg
+
+
+def test_cli_rejects_bad_params_before_work(tmp_path: Path) -> None:
+    bad = tmp_path / "p.yaml"
+    bad.write_text("sample:\n  num_points: 6\n")
+    res = CliRunner().invoke(app, ["params", "check", "--params", str(bad)])
+    assert res.exit_code == 2
+    assert "sample.num_points" in res.output
+
+
+def test_unreadable_params(tmp_path: Path) -> None:
+    with pytest.raises(ParamsError, match="not found"):
+        load_params(tmp_path / "nope.yaml")
+    p = tmp_path / "p.yaml"
+    p.write_text("a: [1,\n")
+    with pytest.raises(ParamsError, match="not valid YAML"):
+        load_params(p)
+    p.write_text("- 1\n- 2\n")
+    with pytest.raises(ParamsError, match="mapping"):
+        load_params(p)
+
+
+def test_deep_merge_keeps_unmentioned_keys() -> None:
+    assert deep_merge({"a": {"x": 1, "y": 2}, "b": 3}, {"a": {"y": 5}}) == {
+        "a": {"x": 1, "y": 5},
+        "b": 3,
+    }
+
+
+def test_paper_profile_is_valid_and_paper_sized() -> None:
+    _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
+    assert p.sample.num_points == 819_200
+    assert p.grid.fine_res == 1024 and p.grid.latent_res == 64
