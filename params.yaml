@@ -22,21 +22,30 @@ ingest:
   max_file_mb: 256.0
   max_reject_fraction: 0.5
   workers: 2
+  mesh_timeout_s: 600.0
 synth:
   count: 200
   max_vertices: 4000
   workers: 2
+  compose_fraction: 0.3
+  max_parts: 4
+  subdivide_fraction: 0.4
+  deform_fraction: 0.5
+  triangulate_fraction: 0.25
+  preview_count: 12
 sample:
   num_points: 8192
   normalize_vdf: true
   meshes_per_shard: 64
   workers: 2
+  zstd_level: 3
 grid:
   fine_res: 128
   latent_res: 16
 split:
   val_fraction: 0.1
   test_fraction: 0.1
+  salt: ""
 metrics:
   num_points: 10000
 

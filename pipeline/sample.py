@@ -1,5 +1,70 @@
-"""Placeholder; the sample stage helper replaces this file."""
+"""`lato2 sample` and `lato2 sample-merge` (logic in lato2.data.store_write / store_index)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from lato2.data.store_index import merge_store
+from lato2.data.store_write import sample_folders
+from pipeline.common import ParamsOpt, ShardCountOpt, ShardIndexOpt, params_or_exit
+
+SrcOpt = Annotated[
+    list[Path], typer.Option("--src", help="ingest/synth output folder (repeatable)")
+]
+StoreOpt = Annotated[Path, typer.Option("--out", help="sample store directory")]
+DEFAULT_SRCS = [Path("build/ingest"), Path("build/synth")]
 
 
-def register(app) -> None:
-    pass
+def _echo_summary(out: Path, summary: dict) -> None:
+    split = ", ".join(f"{k} {v}" for k, v in summary["split"].items())
+    typer.echo(
+        f"sample: {summary['meshes']} meshes ({summary['rejected']} rejected), "
+        f"{summary['points']} points, mean collisions {summary['mean_collisions']:.2f}, "
+        f"{split} -> {out}"
+    )
+
+
+def _fail(exc: Exception) -> typer.Exit:
+    typer.secho(f"sample: {exc}", err=True, fg=typer.colors.RED)
+    return typer.Exit(1)
+
+
+def sample(
+    src: SrcOpt = DEFAULT_SRCS,
+    out: StoreOpt = Path("build/samples"),
+    params: ParamsOpt = Path("params.yaml"),
+    shard_index: ShardIndexOpt = 0,
+    shard_count: ShardCountOpt = 1,
+) -> None:
+    """Cluster, VDF-sample and store every ok mesh of the --src folders.
+
+    With --shard-count N > 1, job --shard-index I writes store shards k with k % N == I;
+    run `lato2 sample-merge --out STORE` once every job has finished.
+    """
+    p = params_or_exit(params)
+    shard = None if shard_count == 1 and shard_index == 0 else (shard_index, shard_count)
+    try:
+        summary = sample_folders(src, out, p, shard=shard)
+    except (ValueError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    if summary is None:
+        typer.echo(f"sample: job {shard_index}/{shard_count} done -> {out}")
+    else:
+        _echo_summary(out, summary)
+
+
+def sample_merge(out: StoreOpt = Path("build/samples")) -> None:
+    """Write index.json, manifest.csv and summary.json from the jobs' partial indexes."""
+    try:
+        summary = merge_store(out)
+    except (ValueError, FileNotFoundError) as exc:
+        raise _fail(exc) from None
+    _echo_summary(out, summary)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("sample")(sample)
+    app.command("sample-merge")(sample_merge)

@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from pydantic import Field
+from pydantic import Field, field_validator, model_validator
 
 from lato2.config.base import Section
 
@@ -22,3 +22,18 @@ class IngestConfig(Section):
     max_file_mb: float = Field(256.0, gt=0)
     max_reject_fraction: float = Field(0.5, ge=0, le=1)
     workers: int = Field(2, ge=1)
+    mesh_timeout_s: float = Field(600.0, gt=0, description="per mesh; a hung worker is killed")
+
+    @field_validator("extensions")
+    @classmethod
+    def _dotted_lower(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        bad = [e for e in v if not e.startswith(".") or len(e) < 2]
+        if bad:
+            raise ValueError(f"extensions must look like '.obj' (got {bad})")
+        return tuple(e.lower() for e in v)
+
+    @model_validator(mode="after")
+    def _vertex_range(self) -> IngestConfig:
+        if self.min_vertices > self.max_vertices:
+            raise ValueError("ingest.min_vertices must be <= ingest.max_vertices")
+        return self

@@ -12,6 +12,7 @@ class SampleConfig(Section):
     normalize_vdf: bool = True
     meshes_per_shard: int = Field(64, ge=1)
     workers: int = Field(2, ge=1)
+    zstd_level: int = Field(3, ge=1, le=22, description="store compression (deterministic)")
 
     @field_validator("num_points")
     @classmethod

@@ -10,6 +10,7 @@ class SplitConfig(Section):
 
     val_fraction: float = Field(0.1, ge=0, lt=1)
     test_fraction: float = Field(0.1, ge=0, lt=1)
+    salt: str = Field("", description="hashed with each id; change it to draw another split")
 
     @model_validator(mode="after")
     def _sum(self) -> SplitConfig:

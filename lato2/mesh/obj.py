@@ -43,6 +43,8 @@ def parse_obj(text: str) -> PolyMesh:
                 idx = [_index(t, len(verts)) for t in rest.split()]
                 if len(idx) >= 3:
                     polys.append(idx)
+        except MeshFormatError:
+            raise
         except ValueError as exc:  # int()/float() on garbage
             raise MeshFormatError(f"line {lineno}: {exc}") from exc
     v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)

@@ -105,5 +105,29 @@ class PolyMesh:
         tris = np.stack([fi[start], fi[start + k + 1], fi[start + k + 2]], axis=1)
         return tris, poly_id
 
+    def num_components(self) -> int:
+        """Connected components of the face graph (vertices joined by polygon edges).
+
+        Unreferenced vertices do not count: they are not part of any surface.
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        e = self.edges()
+        if not len(e):
+            return 0
+        used, inv = np.unique(e, return_inverse=True)
+        a, b = inv.reshape(-1, 2).T
+        graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(used.size, used.size))
+        return int(connected_components(graph, directed=False)[0])
+
+    def is_watertight(self) -> bool:
+        """Closed 2-manifold edges: every polygon edge is shared by exactly two polygons."""
+        he = self.half_edges()
+        if not len(he):
+            return False
+        _, counts = np.unique(np.sort(he, axis=1), axis=0, return_counts=True)
+        return bool((counts == 2).all())
+
     def with_vertices(self, vertices: np.ndarray) -> PolyMesh:
         return PolyMesh(vertices, self.face_index, self.face_size)

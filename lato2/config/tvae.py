@@ -1,0 +1,64 @@
+"""T-VAE sizes and knobs (paper §3.1 "Topology VAE"). Defaults are a small CPU model;
+`TVAEConfig.paper` gives the paper-scale sizes (about 180M trainable parameters)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from lato2.config.base import Section
+
+
+class TVAEConfig(Section):
+    bins: int = Field(1024, ge=2, le=65536)  # coordinate quantisation per axis (paper 1024)
+    fourier_width: int = Field(96, ge=6)  # sinusoid features, multiple of 6 (paper 768)
+    width: int = Field(128, ge=8)  # transformer width
+    heads: int = Field(4, ge=1)
+    enc_depth: int = Field(4, ge=1)  # alternating adjacency-masked / full blocks (paper 8)
+    dec_depth: int = Field(4, ge=1)  # unmasked decoder blocks
+    mlp_ratio: float = Field(4.0, gt=0)
+    latent_dim: int = Field(16, ge=1)  # per-vertex topology latent (paper 16)
+    rope: bool = True  # 3D RoPE on the integer (binned) coordinates
+    edge_hidden: int = Field(256, ge=1)  # edge MLP hidden width (release: 256)
+    edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
+    deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
+    dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
+    # training candidates (lato2.topology.candidates)
+    knn_k: int = Field(16, ge=0)  # hard negatives: nearest non-adjacent vertices per vertex
+    num_random_negatives: int = Field(8, ge=0)  # easy negatives: uniform pairs *per vertex*
+    kl_weight: float = Field(1e-4, ge=0)
+    # inference (lato2.topology.pairs)
+    threshold: float = Field(0.5, gt=0, lt=1)  # keep pairs with probability >= threshold
+    chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
+    pair_mode: Literal["all", "knn"] = "all"  # all pairs i<j, or kNN candidates
+    infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
+
+    @model_validator(mode="after")
+    def _shapes(self) -> TVAEConfig:
+        if self.fourier_width % 6:
+            raise ValueError("fourier_width must be a multiple of 6 (3 axes x sin/cos)")
+        if self.width % self.heads:
+            raise ValueError("width must be divisible by heads")
+        if self.rope and self.width // self.heads < 6:
+            raise ValueError("rope needs width/heads >= 6")
+        return self
+
+    @classmethod
+    def paper(cls, **overrides: object) -> TVAEConfig:
+        """Paper scale: 1024 bins, Fourier width 768, d_z = 16, 8 encoder layers.
+
+        Width, heads and decoder depth are not in the paper; these values give ~177M
+        parameters against the paper's 180M (checked by tests/test_tvae.py).
+        """
+        sizes: dict[str, object] = dict(
+            bins=1024,
+            fourier_width=768,
+            width=1024,
+            heads=16,
+            enc_depth=8,
+            dec_depth=6,
+            latent_dim=16,
+            edge_hidden=256,
+        )
+        return cls(**{**sizes, **overrides})

@@ -1,0 +1,120 @@
+"""Reader of a sample store (see ``store_write`` for the layout): a sequence of mesh dicts.
+
+Shard groups are opened lazily and re-opened after a fork (zarr keeps an event-loop thread),
+so one ``SampleStore`` can be handed to DataLoader workers.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+
+from lato2.data.record import ARRAYS
+from lato2.data.split import SPLITS
+from lato2.data.store_index import FORMAT
+from lato2.utils.seeding import rng_for
+
+POINT_KEYS: tuple[str, ...] = ("points", "normals", "vdf", "mode")
+
+
+class _Shard:
+    def __init__(self, path: Path) -> None:
+        self.group = zarr.open_group(store=str(path), mode="r")
+        self.offsets = {n: self.group[f"{n}_offsets"][...] for n in ARRAYS}
+        self.arrays = {n: self.group[n] for n in ARRAYS}
+
+
+class SampleStore(Sequence[dict[str, Any]]):
+    """Meshes in id order. ``store[i]`` is ``store.get(i)``: a dict with ``id``, ``split``
+    (str), ``num_vertices`` and every array of ``record.ARRAYS``."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        index_file = self.path / "index.json"
+        if not index_file.is_file():
+            raise FileNotFoundError(f"{self.path} is not a sample store (no index.json)")
+        index = json.loads(index_file.read_text())
+        if index.get("format") != FORMAT:
+            raise ValueError(f"{index_file}: format {index.get('format')!r}, expected {FORMAT}")
+        self.params: dict[str, Any] = index["params"]
+        self.ids: list[str] = sorted(index["meshes"])
+        self._entries = [index["meshes"][i] for i in self.ids]
+        self._position = {mesh_id: i for i, mesh_id in enumerate(self.ids)}
+        self._shards: dict[int, _Shard] = {}
+        self._pid = os.getpid()
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def __getitem__(self, i: int) -> dict[str, Any]:  # type: ignore[override]
+        return self.get(i)
+
+    def position(self, mesh_id: str) -> int:
+        """Index of ``mesh_id`` in this sequence."""
+        return self._position[mesh_id]
+
+    def split(self, i: int) -> str:
+        return self._entries[i]["split"]
+
+    def indices(self, split: str | None = None) -> np.ndarray:
+        """Positions of the meshes of ``split`` ('train', 'val', 'test'; None: all)."""
+        if split is None:
+            return np.arange(len(self), dtype=np.int64)
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; expected one of {SPLITS}")
+        return np.array(
+            [i for i, e in enumerate(self._entries) if e["split"] == split], dtype=np.int64
+        )
+
+    def _shard(self, k: int) -> _Shard:
+        if os.getpid() != self._pid:  # forked: zarr handles from the parent are not reusable
+            self._shards, self._pid = {}, os.getpid()
+        if k not in self._shards:
+            self._shards[k] = _Shard(self.path / "shards" / f"{k:05d}")
+        return self._shards[k]
+
+    def get(
+        self,
+        i: int,
+        num_points: int | None = None,
+        keys: Iterable[str] | None = None,
+        seed: int = 0,
+    ) -> dict[str, Any]:
+        """Mesh ``i``; ``num_points`` keeps a random subset of the points (same ``seed``,
+        same subset, in stored order); ``keys`` restricts the arrays read."""
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"mesh {i} out of range for a store of {len(self)}")
+        i = i % len(self)
+        names = list(ARRAYS) if keys is None else list(keys)
+        unknown = set(names) - set(ARRAYS)
+        if unknown:
+            raise KeyError(f"unknown store array(s) {sorted(unknown)}; have {list(ARRAYS)}")
+        entry = self._entries[i]
+        shard, j = self._shard(entry["shard"]), entry["local"]
+        out: dict[str, Any] = {"id": self.ids[i], "split": entry["split"]}
+        vo = shard.offsets["vertices"]
+        out["num_vertices"] = np.int64(vo[j + 1] - vo[j])
+        pick = None
+        if num_points is not None:
+            po = shard.offsets["points"]
+            total = int(po[j + 1] - po[j])
+            if not 0 < num_points <= total:
+                raise ValueError(f"num_points must be in [1, {total}], got {num_points}")
+            rng = rng_for(seed, "subsample", self.ids[i], num_points)
+            pick = np.sort(rng.choice(total, size=num_points, replace=False))
+        for name in names:
+            off = shard.offsets[name]
+            rows = shard.arrays[name][int(off[j]) : int(off[j + 1])]
+            out[name] = rows[pick] if pick is not None and name in POINT_KEYS else rows
+        return out
+
+
+def open_store(path: str | Path) -> SampleStore:
+    """Open the sample store written by ``lato2 sample`` (or ``sample-merge``)."""
+    return SampleStore(path)

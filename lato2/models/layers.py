@@ -1,0 +1,166 @@
+"""Transformer pieces shared by the T-VAE and the flows.
+
+Kept generic on purpose: `Block` takes any `AttnMask`, an optional 3D RoPE and an optional
+conditioning vector (adaLN, zero-initialised so a conditioned block starts as the identity).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from lato2.models.masks import AttnMask
+
+
+class FourierEmbed(nn.Module):
+    """``[x, sin(f_k x), cos(f_k x)]`` per axis for x in [-1,1], then a linear layer.
+
+    ``width`` sinusoids in all (a multiple of 6: 3 axes x sin/cos x F frequencies). The
+    frequencies are ``pi * 2^e`` with e log-spaced over ``[0, max_log2]``; with
+    ``F == max_log2 + 1`` they are exactly the integer octaves ``2^k pi``.
+    """
+
+    def __init__(self, width: int, out_dim: int, max_log2: float) -> None:
+        super().__init__()
+        if width < 6 or width % 6:
+            raise ValueError(f"fourier width must be a positive multiple of 6, got {width}")
+        n = width // 6
+        expo = torch.linspace(0.0, max_log2, n) if n > 1 else torch.zeros(1)
+        self.register_buffer("freqs", math.pi * torch.pow(2.0, expo), persistent=False)
+        self.proj = nn.Linear(3 + width, out_dim)
+
+    def forward(self, x: Tensor) -> Tensor:
+        ang = (x[..., None] * self.freqs).flatten(-2)  # [..., 3F]
+        return self.proj(torch.cat([x, ang.sin(), ang.cos()], dim=-1))
+
+
+class Rope3D(nn.Module):
+    """Rotary embedding on integer 3D positions: each axis rotates its own slice of a head.
+
+    A head of size D rotates ``3 * 2 * (D // 6)`` channels; the rest pass through. q.k then
+    depends on position differences only, so attention stays permutation-equivariant.
+    """
+
+    def __init__(self, head_dim: int, base: float = 10000.0) -> None:
+        super().__init__()
+        half = head_dim // 6
+        if half < 1:
+            raise ValueError(f"3D RoPE needs head_dim >= 6, got {head_dim}")
+        self.half = half
+        inv = 1.0 / base ** (torch.arange(half, dtype=torch.float32) / half)
+        self.register_buffer("inv_freq", inv, persistent=False)
+
+    def angles(self, pos: Tensor) -> tuple[Tensor, Tensor]:
+        """cos, sin of shape ``[B,1,N,3,half]`` for integer positions ``[B,N,3]``."""
+        ang = pos.to(self.inv_freq.dtype)[..., None] * self.inv_freq
+        return ang.cos()[:, None], ang.sin()[:, None]
+
+    def forward(self, x: Tensor, cs: tuple[Tensor, Tensor]) -> Tensor:
+        cos, sin = cs
+        n_rot = 6 * self.half
+        xr = x[..., :n_rot].unflatten(-1, (3, 2, self.half))
+        x1, x2 = xr[..., 0, :], xr[..., 1, :]
+        rot = torch.stack([x1 * cos - x2 * sin, x1 * sin + x2 * cos], dim=-2)
+        return torch.cat([rot.flatten(-3).to(x.dtype), x[..., n_rot:]], dim=-1)
+
+
+def attend(q: Tensor, k: Tensor, v: Tensor, mask: AttnMask | None, max_dense_n: int) -> Tensor:
+    """SDPA over ``[B,H,N,D]``; above ``max_dense_n`` tokens, query rows go in chunks so the
+    mask never exceeds ``max_dense_n^2`` entries per mesh and head-group."""
+    n = q.shape[-2]
+    if n <= max_dense_n:
+        m = mask.rows(0, n) if mask is not None else None
+        return F.scaled_dot_product_attention(q, k, v, attn_mask=m)
+    step = max(1, max_dense_n * max_dense_n // n)
+    outs = []
+    for r0 in range(0, n, step):
+        r1 = min(n, r0 + step)
+        m = mask.rows(r0, r1) if mask is not None else None
+        outs.append(F.scaled_dot_product_attention(q[..., r0:r1, :], k, v, attn_mask=m))
+    return torch.cat(outs, dim=-2)
+
+
+class Attention(nn.Module):
+    """Multi-head self-attention with optional QK-RMSNorm and 3D RoPE."""
+
+    def __init__(self, dim: int, heads: int, qk_norm: bool = False) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"width {dim} is not divisible by heads {heads}")
+        self.heads, self.head_dim = heads, dim // heads
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.out = nn.Linear(dim, dim)
+        self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+        self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+
+    def forward(
+        self,
+        x: Tensor,
+        mask: AttnMask | None,
+        rope: Rope3D | None = None,
+        rope_cs: tuple[Tensor, Tensor] | None = None,
+        max_dense_n: int = 4096,
+    ) -> Tensor:
+        b, n, _ = x.shape
+        q, k, v = self.qkv(x).view(b, n, 3, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        q, k = self.q_norm(q), self.k_norm(k)
+        if rope is not None and rope_cs is not None:
+            q, k = rope(q, rope_cs), rope(k, rope_cs)
+        o = attend(q, k, v, mask, max_dense_n)
+        return self.out(o.transpose(1, 2).reshape(b, n, -1))
+
+
+class MLP(nn.Module):
+    def __init__(self, dim: int, hidden: int, out: int | None = None) -> None:
+        super().__init__()
+        self.fc1 = nn.Linear(dim, hidden)
+        self.fc2 = nn.Linear(hidden, out or dim)
+
+    def forward(self, x: Tensor) -> Tensor:
+        return self.fc2(F.gelu(self.fc1(x)))
+
+
+class Block(nn.Module):
+    """Pre-norm transformer block; with ``cond_dim`` it is an adaLN block (DiT style)."""
+
+    def __init__(
+        self,
+        dim: int,
+        heads: int,
+        mlp_ratio: float = 4.0,
+        qk_norm: bool = False,
+        cond_dim: int | None = None,
+    ) -> None:
+        super().__init__()
+        affine = cond_dim is None
+        self.norm1 = nn.LayerNorm(dim, elementwise_affine=affine)
+        self.norm2 = nn.LayerNorm(dim, elementwise_affine=affine)
+        self.attn = Attention(dim, heads, qk_norm)
+        self.mlp = MLP(dim, int(dim * mlp_ratio))
+        self.ada: nn.Linear | None = None
+        if cond_dim is not None:
+            self.ada = nn.Linear(cond_dim, 6 * dim)
+            nn.init.zeros_(self.ada.weight)
+            nn.init.zeros_(self.ada.bias)
+
+    def forward(
+        self,
+        x: Tensor,
+        mask: AttnMask | None,
+        rope: Rope3D | None = None,
+        rope_cs: tuple[Tensor, Tensor] | None = None,
+        cond: Tensor | None = None,
+        max_dense_n: int = 4096,
+    ) -> Tensor:
+        if self.ada is None:
+            x = x + self.attn(self.norm1(x), mask, rope, rope_cs, max_dense_n)
+            return x + self.mlp(self.norm2(x))
+        if cond is None:
+            raise ValueError("this block is conditioned (adaLN): pass cond [B,cond_dim]")
+        sh1, sc1, g1, sh2, sc2, g2 = self.ada(F.silu(cond))[:, None].chunk(6, dim=-1)
+        h = self.norm1(x) * (1 + sc1) + sh1
+        x = x + g1 * self.attn(h, mask, rope, rope_cs, max_dense_n)
+        return x + g2 * self.mlp(self.norm2(x) * (1 + sc2) + sh2)

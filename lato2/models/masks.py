@@ -1,0 +1,62 @@
+"""Attention masks that can be built one block of query rows at a time.
+
+A dense ``[B,1,N,N]`` bool mask costs N^2 bytes per mesh (4 GiB at N=64K). These objects hand
+out only the rows a query chunk needs, so `lato2.models.layers.attend` keeps memory bounded
+for large N. Convention: True = may attend (the `torch.nn.functional.scaled_dot_product_attention`
+bool convention).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+from torch import Tensor
+
+
+class AttnMask(ABC):
+    """Rows ``r0:r1`` of a ``[B,1,N,N]`` bool mask, possibly broadcastable along queries."""
+
+    @abstractmethod
+    def rows(self, r0: int, r1: int) -> Tensor: ...
+
+
+class KeyPaddingMask(AttnMask):
+    """Every query may attend to every valid key (padding keys are hidden)."""
+
+    def __init__(self, valid: Tensor) -> None:
+        if valid.dtype != torch.bool or valid.dim() != 2:
+            raise ValueError("valid must be a [B,N] bool tensor")
+        self.valid = valid
+
+    def rows(self, r0: int, r1: int) -> Tensor:
+        return self.valid[:, None, None, :]  # broadcast over the query rows
+
+
+class AdjacencyMask(AttnMask):
+    """Mask ``A ∪ I`` of paper eq. 4: vertex i sees itself and its mesh neighbours only.
+
+    ``edges`` is ``[E,3]`` int64 rows ``(batch, i, j)``, undirected (either order; duplicates
+    are harmless). The diagonal is always allowed, so padding rows never become all-masked
+    (which would make SDPA return NaN) and padding keys are never seen by real vertices.
+    """
+
+    def __init__(self, edges: Tensor, batch: int, n: int) -> None:
+        if edges.dim() != 2 or edges.shape[1] != 3:
+            raise ValueError("edges must be [E,3] rows (batch, i, j)")
+        directed = torch.cat([edges, edges[:, [0, 2, 1]]]).long()
+        order = torch.argsort(directed[:, 1], stable=True)
+        self.directed = directed[order]  # sorted by source vertex
+        self.src = self.directed[:, 1].contiguous()
+        self.batch, self.n = batch, n
+        self.device = edges.device
+
+    def rows(self, r0: int, r1: int) -> Tensor:
+        lo = int(torch.searchsorted(self.src, r0))
+        hi = int(torch.searchsorted(self.src, r1))
+        m = torch.zeros(self.batch, 1, r1 - r0, self.n, dtype=torch.bool, device=self.device)
+        r = torch.arange(r1 - r0, device=self.device)
+        m[:, 0, r, r + r0] = True
+        e = self.directed[lo:hi]
+        m[e[:, 0], 0, e[:, 1] - r0, e[:, 2]] = True
+        return m

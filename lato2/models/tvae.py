@@ -1,0 +1,129 @@
+"""Topology VAE (paper §3.1): mesh connectivity as per-vertex latents, decoded pairwise.
+
+Encoder: vertex tokens, then blocks alternating an adjacency mask ``A ∪ I`` (eq. 4) with
+full attention; the ground-truth edges enter *only* through that mask. Its output is a
+per-vertex diagonal Gaussian (zero-initialised projection). Decoder: z projected plus its
+own vertex embedding, unmasked blocks, then the symmetric factorised edge head (eq. 5).
+``deterministic=True`` is the Table 5 ablation: no encoder, edges from positions alone.
+
+Batches are padded (`TopoBatch`); attention above ``dense_mask_max_n`` vertices runs in
+query chunks so memory stays bounded.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from lato2.config.tvae import TVAEConfig
+from lato2.models.edge_head import EdgeHead
+from lato2.models.io import register_model
+from lato2.models.layers import Block, Rope3D
+from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
+from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
+from lato2.models.topo_batch import TopoBatch, collate_meshes
+from lato2.models.vertex_embed import VertexEmbed, quantize
+from lato2.topology.pairs import PairScores, decode_all_pairs, decode_knn
+
+
+@dataclass(frozen=True)
+class TVAEOutput:
+    h: Tensor  # [B,N,width] decoder states fed to the edge head
+    mu: Tensor | None  # [B,N,latent_dim] (None in deterministic mode)
+    logvar: Tensor | None
+    z: Tensor | None  # the latent the decoder saw
+
+
+@register_model
+class TVAE(nn.Module):
+    def __init__(self, config: TVAEConfig | None = None) -> None:
+        super().__init__()
+        c = self.config = config if config is not None else TVAEConfig()
+        self.rope = Rope3D(c.width // c.heads) if c.rope else None
+
+        def blocks(n: int) -> nn.ModuleList:
+            return nn.ModuleList(Block(c.width, c.heads, c.mlp_ratio) for _ in range(n))
+
+        if not c.deterministic:
+            self.enc_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
+            self.encoder = blocks(c.enc_depth)
+            self.enc_norm = nn.LayerNorm(c.width)
+            self.to_latent = nn.Linear(c.width, 2 * c.latent_dim)
+            nn.init.zeros_(self.to_latent.weight)
+            nn.init.zeros_(self.to_latent.bias)
+            self.from_latent = nn.Linear(c.latent_dim, c.width)
+        self.dec_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
+        self.decoder = blocks(c.dec_depth)
+        self.dec_norm = nn.LayerNorm(c.width)
+        self.edge_head = EdgeHead(c.width, c.edge_hidden, c.edge_depth)
+
+    # ------------------------------------------------------------------ the model
+    def _context(self, batch: TopoBatch) -> tuple[Tensor, AttnMask | None, tuple | None]:
+        ij = quantize(batch.coords, self.config.bins)
+        full = None if bool(batch.valid.all()) else KeyPaddingMask(batch.valid)
+        cs = self.rope.angles(ij) if self.rope is not None else None
+        return ij, full, cs
+
+    def encode(self, batch: TopoBatch) -> tuple[Tensor, Tensor]:
+        """Posterior ``(mu, logvar)`` per vertex; even blocks see only ``A ∪ I``."""
+        if self.config.deterministic:
+            raise RuntimeError("a deterministic T-VAE has no encoder")
+        ij, full, cs = self._context(batch)
+        adj = AdjacencyMask(batch.edges, batch.batch_size, batch.num_vertices)
+        x, n_max = self.enc_embed(ij), self.config.dense_mask_max_n
+        for k, blk in enumerate(self.encoder):
+            x = blk(x, adj if k % 2 == 0 else full, self.rope, cs, max_dense_n=n_max)
+        mu, logvar = self.to_latent(self.enc_norm(x)).chunk(2, dim=-1)
+        return mu, logvar
+
+    def decode(self, z: Tensor | None, batch: TopoBatch) -> Tensor:
+        """Decoder states ``h [B,N,width]`` from latents (None in deterministic mode)."""
+        ij, full, cs = self._context(batch)
+        x = self.dec_embed(ij)
+        if z is not None:
+            x = x + self.from_latent(z)
+        for blk in self.decoder:
+            x = blk(x, full, self.rope, cs, max_dense_n=self.config.dense_mask_max_n)
+        return self.dec_norm(x)
+
+    def forward(
+        self, batch: TopoBatch, sample: bool | None = None, generator: torch.Generator | None = None
+    ) -> TVAEOutput:
+        """Reparameterised z when ``sample`` (default: in training), the mean otherwise."""
+        if self.config.deterministic:
+            return TVAEOutput(self.decode(None, batch), None, None, None)
+        mu, logvar = self.encode(batch)
+        z = mu
+        if self.training if sample is None else sample:
+            eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+            z = mu + (0.5 * logvar.clamp(-30.0, 20.0)).exp() * eps
+        return TVAEOutput(self.decode(z, batch), mu, logvar, z)
+
+    def loss(self, batch: TopoBatch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
+        """``asl + kl_weight * kl`` over the batch's candidate pairs (paper eq. 6)."""
+        if batch.pairs is None or batch.labels is None:
+            raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
+        out = self(batch, generator=generator)
+        asl = asymmetric_focal_loss(self.edge_head(out.h, batch.pairs), batch.labels)
+        kl = out.h.new_zeros(())
+        if out.mu is not None and out.logvar is not None:
+            kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()
+        return {"loss": asl + self.config.kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
+
+    # ------------------------------------------------------------------ inference
+    @torch.no_grad()
+    def reconstruct(self, vertices: np.ndarray | Tensor, edges: np.ndarray | Tensor) -> PairScores:
+        """Encode one mesh's connectivity, decode it back (mean latent), per the config's
+        ``pair_mode``, ``threshold`` and ``chunk_size``; kNN mode also reports recall."""
+        c = self.config
+        v = np.asarray(vertices.detach().cpu() if isinstance(vertices, Tensor) else vertices)
+        e = np.asarray(edges.cpu() if isinstance(edges, Tensor) else edges)
+        device = next(self.parameters()).device
+        batch = collate_meshes([(v, e)]).to(device)
+        h = self(batch, sample=False).h[0]
+        if c.pair_mode == "knn":
+            return decode_knn(self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e)
+        return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size)

@@ -1,0 +1,133 @@
+"""Inference-time edge decoding: score vertex pairs in bounded-memory chunks.
+
+``decode_all_pairs`` is the paper's default (every i<j). It works on row blocks of the
+pair matrix, so no pair list is ever materialised and at most ``chunk_size`` pairs (times
+the edge MLP width) are in memory at once. ``decode_knn`` scores only kNN candidate pairs;
+`knn_recall` says how many true edges that candidate set can reach at all.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from lato2.models.edge_head import EdgeHead
+from lato2.topology.edges import canonical_edges
+from lato2.topology.knn import knn_pairs, pair_keys
+
+
+@dataclass(frozen=True)
+class PairScores:
+    edges: Tensor  # [E,2] int64, i<j, sorted: pairs with probability >= threshold
+    probs: Tensor  # [E] float32
+    num_scored: int  # pairs evaluated
+    recall: float | None = None  # kNN mode with known true edges: reachable fraction
+
+
+def _single(h: Tensor) -> Tensor:
+    if h.dim() == 3 and h.shape[0] == 1:
+        h = h[0]
+    if h.dim() != 2:
+        raise ValueError("pair decoding takes one mesh: h must be [N,D] or [1,N,D]")
+    return h
+
+
+def _check(threshold: float, chunk_size: int) -> None:
+    if not 0.0 < threshold < 1.0:
+        raise ValueError(f"threshold must be in (0, 1), got {threshold}")
+    if chunk_size < 1:
+        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
+
+
+@torch.no_grad()
+def decode_all_pairs(
+    head: EdgeHead, h: Tensor, threshold: float = 0.5, chunk_size: int = 65536
+) -> PairScores:
+    """Every pair i<j of one mesh, row block by row block (each block <= chunk_size pairs)."""
+    _check(threshold, chunk_size)
+    h = _single(h)
+    n = h.shape[0]
+    p, q = head.project(h)
+    found_e, found_p = [], []
+    r0 = 0
+    while r0 < n - 1:
+        cols = n - r0 - 1  # columns r0+1 .. n-1
+        r1 = min(n - 1, r0 + max(1, chunk_size // cols))
+        pi, qi = p[r0:r1, None], q[r0:r1, None]
+        pj, qj = p[None, r0 + 1 :], q[None, r0 + 1 :]
+        logit = 0.5 * (head.score(pi + qj) + head.score(pj + qi))  # [R, cols]
+        i = torch.arange(r0, r1, device=h.device)[:, None]
+        j = torch.arange(r0 + 1, n, device=h.device)[None]
+        prob = torch.sigmoid(logit)
+        keep = (j > i) & (prob >= threshold)
+        ii, jj = keep.nonzero(as_tuple=True)
+        found_e.append(torch.stack([ii + r0, jj + r0 + 1], 1))
+        found_p.append(prob[ii, jj])
+        r0 = r1
+    return _scores(found_e, found_p, n, n * (n - 1) // 2)
+
+
+@torch.no_grad()
+def decode_pairs(
+    head: EdgeHead, h: Tensor, pairs: Tensor, threshold: float = 0.5, chunk_size: int = 65536
+) -> PairScores:
+    """Score an explicit candidate list ``pairs [M,2]`` (i<j) of one mesh, in chunks."""
+    _check(threshold, chunk_size)
+    h = _single(h)
+    n = h.shape[0]
+    if pairs.dim() != 2 or pairs.shape[1] != 2:
+        raise ValueError("pairs must be [M,2]")
+    if pairs.numel() and (
+        pairs.min() < 0 or pairs.max() >= n or (pairs[:, 0] >= pairs[:, 1]).any()
+    ):
+        raise ValueError(f"pairs must satisfy 0 <= i < j < {n}")
+    p, q = head.project(h)
+    found_e, found_p = [], []
+    for s in range(0, len(pairs), chunk_size):
+        c = pairs[s : s + chunk_size].to(h.device)
+        prob = torch.sigmoid(head.pair_logits(p, q, c[:, 0], c[:, 1]))
+        keep = prob >= threshold
+        found_e.append(c[keep])
+        found_p.append(prob[keep])
+    return _scores(found_e, found_p, n, len(pairs))
+
+
+def knn_recall(coords: np.ndarray | Tensor, edges: np.ndarray | Tensor, k: int) -> float:
+    """Fraction of the true edges that are kNN candidate pairs (the kNN mode's ceiling)."""
+    pts = np.asarray(coords.detach().cpu() if isinstance(coords, Tensor) else coords)
+    n = len(pts)
+    e = canonical_edges(np.asarray(edges.cpu() if isinstance(edges, Tensor) else edges), n)
+    if not len(e):
+        return 1.0
+    cand = knn_pairs(pts, k)
+    hit = np.isin(pair_keys(e[:, 0], e[:, 1], n), pair_keys(cand[:, 0], cand[:, 1], n))
+    return float(hit.mean())
+
+
+def decode_knn(
+    head: EdgeHead,
+    h: Tensor,
+    coords: np.ndarray | Tensor,
+    k: int,
+    threshold: float = 0.5,
+    chunk_size: int = 65536,
+    true_edges: np.ndarray | Tensor | None = None,
+) -> PairScores:
+    """Score only kNN candidate pairs; with ``true_edges``, also report their recall."""
+    pts = np.asarray(coords.detach().cpu() if isinstance(coords, Tensor) else coords)
+    cand = torch.from_numpy(knn_pairs(pts, k))
+    out = decode_pairs(head, h, cand, threshold, chunk_size)
+    if true_edges is None:
+        return out
+    return PairScores(out.edges, out.probs, out.num_scored, knn_recall(pts, true_edges, k))
+
+
+def _scores(edges: list[Tensor], probs: list[Tensor], n: int, scored: int) -> PairScores:
+    if not edges:
+        return PairScores(torch.zeros(0, 2, dtype=torch.long), torch.zeros(0), scored)
+    e, p = torch.cat(edges).long(), torch.cat(probs).float()
+    order = torch.argsort(e[:, 0] * n + e[:, 1])
+    return PairScores(e[order], p[order], scored)

@@ -1,0 +1,198 @@
+"""Score candidate cycles and keep a consistent subset of them as faces.
+
+A cycle scores by the fraction of its corners that are wedges of the rotation system, then
+by how probable its edges are, then by how planar it is. Selection is greedy in that order
+under two constraints that hold on every edge-manifold mesh: an edge bounds at most two faces,
+and a corner wedge (v; a, b) belongs to at most one face. Uncontested candidates of a tier
+are accepted in one vectorised step; only the contested few go through a Python loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lato2.topology.graph import Graph
+from lato2.topology.rotation import Rotation, is_wedge
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """Cycles of mixed size, flat: ``verts[offsets[i]:offsets[i+1]]`` is cycle i in order."""
+
+    verts: np.ndarray  # [sum k] int64
+    offsets: np.ndarray  # [N+1] int64
+
+    @property
+    def size(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    @classmethod
+    def from_blocks(cls, blocks: list[np.ndarray]) -> Candidates:
+        """Concatenate ``[N_k, k]`` arrays of cycles of fixed size k."""
+        blocks = [b for b in blocks if len(b)]
+        if not blocks:
+            return cls(np.zeros(0, np.int64), np.zeros(1, np.int64))
+        verts = np.concatenate([b.reshape(-1) for b in blocks]).astype(np.int64)
+        sizes = np.concatenate([np.full(len(b), b.shape[1]) for b in blocks])
+        return cls(verts, np.r_[0, np.cumsum(sizes)].astype(np.int64))
+
+    @classmethod
+    def concat(cls, parts: list[Candidates]) -> Candidates:
+        verts = np.concatenate([p.verts for p in parts])
+        sizes = np.concatenate([p.size for p in parts])
+        return cls(verts.astype(np.int64), np.r_[0, np.cumsum(sizes)].astype(np.int64))
+
+    def neighbours(self) -> tuple[np.ndarray, np.ndarray]:
+        """(previous, next) vertex of every corner, cyclically within its cycle."""
+        n = len(self.verts)
+        idx = np.arange(n)
+        start = np.repeat(self.offsets[:-1], self.size)
+        end = np.repeat(self.offsets[1:], self.size)
+        nxt = np.where(idx + 1 < end, idx + 1, start)
+        prv = np.where(idx > start, idx - 1, end - 1)
+        return self.verts[prv], self.verts[nxt]
+
+    def subset(self, keep: np.ndarray) -> Candidates:
+        """The cycles ``keep`` (indices), in that order."""
+        keep = np.asarray(keep, dtype=np.int64)
+        size = self.size[keep]
+        start = np.repeat(self.offsets[:-1][keep], size)
+        local = np.arange(int(size.sum())) - np.repeat(np.cumsum(size) - size, size)
+        return Candidates(self.verts[start + local], np.r_[0, np.cumsum(size)].astype(np.int64))
+
+    def polygons(self) -> list[list[int]]:
+        """Plain lists, in order (grouped by size internally, so no per-face numpy split)."""
+        out: list[list[int]] = [[] for _ in range(len(self))]
+        size = self.size
+        for k in np.unique(size):
+            ids = np.flatnonzero(size == k)
+            rows = self.verts[self.offsets[ids][:, None] + np.arange(k)].tolist()
+            for i, row in zip(ids.tolist(), rows):
+                out[i] = row
+        return out
+
+
+@dataclass(frozen=True)
+class Scored:
+    cands: Candidates
+    wedge_frac: np.ndarray  # [N]
+    score: np.ndarray  # [N] higher is better
+    edge_ids: np.ndarray  # [sum k] edge (corner -> next) of the full graph
+    corner_keys: np.ndarray  # [sum k] unique id of the corner wedge
+
+
+def nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
+    """RMS distance of the corners to their least-squares plane over the RMS edge length."""
+    n = len(c)
+    if not n:
+        return np.zeros(0)
+    fid = np.repeat(np.arange(n), c.size)
+    p = x[c.verts]
+    centre = np.stack([np.bincount(fid, p[:, k], n) for k in range(3)], 1) / c.size[:, None]
+    d = p - centre[fid]
+    cov = np.zeros((n, 3, 3))
+    np.add.at(cov, fid, d[:, :, None] * d[:, None, :])
+    w = np.linalg.eigvalsh(cov)
+    _, nxt = c.neighbours()
+    elen2 = np.bincount(fid, ((x[nxt] - p) ** 2).sum(1), n) / c.size
+    return np.sqrt(np.maximum(w[:, 0], 0) / c.size / np.maximum(elen2, 1e-30))
+
+
+def score(
+    x: np.ndarray,
+    g: Graph,
+    strong: Graph,
+    rot: Rotation,
+    c: Candidates,
+    base: np.ndarray | None = None,
+) -> Scored:
+    """Wedge fraction (rotation of the ``strong`` graph), mean edge probability, planarity.
+
+    ``base`` is the rotation-independent part of the score (``base_score``), passed in so that
+    refinement passes do not recompute it.
+    """
+    prv, nxt = c.neighbours()
+    v = c.verts
+    sa, sb = g.slot(v, prv), g.slot(v, nxt)
+    if strong is g:
+        wedge = is_wedge(rot, sa, sb)
+    else:
+        wedge = is_wedge(rot, strong.slot(v, prv), strong.slot(v, nxt))
+    n = len(c)
+    fid = np.repeat(np.arange(n), c.size)
+    wedge_frac = np.bincount(fid, wedge, n) / np.maximum(c.size, 1)
+    base = base_score(x, g, c) if base is None else base
+    eids = g.slot_edge[np.maximum(sb, 0)]
+    lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
+    return Scored(c, wedge_frac, wedge_frac * 4.0 + base, eids, lo * (len(g.src) + 1) + hi)
+
+
+def base_score(x: np.ndarray, g: Graph, c: Candidates) -> np.ndarray:
+    """2 x mean edge probability - min(non-planarity, 1): the rotation-free part of a score."""
+    _, nxt = c.neighbours()
+    eids = g.edge_id(c.verts, nxt)
+    if (eids < 0).any():
+        raise ValueError("a candidate cycle uses a pair that is not an edge")
+    n = len(c)
+    fid = np.repeat(np.arange(n), c.size)
+    mean_p = np.bincount(fid, g.prob[eids], n) / np.maximum(c.size, 1)
+    return mean_p * 2.0 - np.minimum(nonplanarity(x, c), 1.0)
+
+
+def select(sc: Scored, num_edges: int, min_wedge_frac: float, tiers: np.ndarray) -> np.ndarray:
+    """Indices of the accepted candidates (greedy by tier, then score; see module doc)."""
+    c = sc.cands
+    edge_use = np.zeros(num_edges, np.int64)
+    ck, cinv = np.unique(sc.corner_keys, return_inverse=True)
+    corner_use = np.zeros(len(ck), np.int64)
+    fid = np.repeat(np.arange(len(c)), c.size)
+    accepted: list[np.ndarray] = []
+    for lo in tiers:
+        if lo < min_wedge_frac - 1e-9:
+            break
+        hi = np.inf if lo == tiers[0] else tiers[tiers > lo].min()
+        tier = np.flatnonzero((sc.wedge_frac >= lo - 1e-9) & (sc.wedge_frac < hi - 1e-9))
+        if not len(tier):
+            continue
+        tier = tier[np.argsort(-sc.score[tier], kind="stable")]
+        in_tier = np.zeros(len(c), bool)
+        in_tier[tier] = True
+        m = in_tier[fid]
+        e_t = edge_use + np.bincount(sc.edge_ids[m], minlength=num_edges)
+        c_t = corner_use + np.bincount(cinv[m], minlength=len(ck))
+        bad = (e_t[sc.edge_ids] > 2) | (c_t[cinv] > 1)
+        bad_face = np.bincount(fid, bad, len(c)) > 0
+        free = tier[~bad_face[tier]]
+        accepted.append(free)
+        mf = np.zeros(len(c), bool)
+        mf[free] = True
+        edge_use += np.bincount(sc.edge_ids[mf[fid]], minlength=num_edges)
+        corner_use += np.bincount(cinv[mf[fid]], minlength=len(ck))
+        contested = tier[bad_face[tier]]
+        accepted.append(_greedy(contested, c.offsets, sc.edge_ids, cinv, edge_use, corner_use))
+    return np.sort(np.concatenate(accepted)) if accepted else np.zeros(0, np.int64)
+
+
+def _greedy(
+    order: np.ndarray,
+    offsets: np.ndarray,
+    edge_ids: np.ndarray,
+    cinv: np.ndarray,
+    edge_use: np.ndarray,
+    corner_use: np.ndarray,
+) -> np.ndarray:
+    """Sequential greedy over the contested candidates; updates the usage arrays in place."""
+    out = []
+    for f in order.tolist():
+        a, b = offsets[f], offsets[f + 1]
+        es, cs = edge_ids[a:b], cinv[a:b]
+        if (edge_use[es] < 2).all() and (corner_use[cs] < 1).all():
+            edge_use[es] += 1
+            corner_use[cs] += 1
+            out.append(f)
+    return np.asarray(out, np.int64)

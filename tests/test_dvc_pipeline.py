@@ -1,0 +1,71 @@
+"""End-to-end `dvc repro` of the data stages in a temporary copy of the repo."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tests.e2e_project import dvc, make_project, run, tree_bytes
+
+pytestmark = pytest.mark.slow
+
+DATA_STAGES = ("ingest", "synth", "sample")
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    proj = make_project(tmp_path_factory.mktemp("proj"))
+    out = dvc("repro", *DATA_STAGES, cwd=proj)
+    for stage in DATA_STAGES:
+        assert f"Running stage '{stage}'" in out
+    return proj
+
+
+def test_repro_builds_data_stages(project: Path) -> None:
+    import csv
+
+    rows = list(csv.DictReader((project / "build/ingest/manifest.csv").open()))
+    assert len(rows) == 3 and all(r["status"] == "ok" for r in rows)
+    assert (project / "build/samples/index.json").exists()
+    from lato2.data import open_store
+
+    store = open_store(project / "build/samples")
+    assert len(store) == 3 + 6
+    item = store[0]
+    assert item["points"].shape == (512, 3) and item["vdf"].shape == (512, 9)
+
+
+def test_second_repro_does_nothing(project: Path) -> None:
+    out = dvc("repro", *DATA_STAGES, cwd=project)
+    assert "Running stage" not in out, out
+
+
+def test_num_points_change_reruns_sample_only(project: Path) -> None:
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    params["sample"]["num_points"] = 256
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    out = dvc("repro", *DATA_STAGES, cwd=project)
+    assert "Running stage 'sample'" in out
+    assert "Running stage 'ingest'" not in out and "Running stage 'synth'" not in out
+
+
+def test_push_clone_pull_is_byte_identical(project: Path, tmp_path: Path) -> None:
+    """A teammate clones the repo, pulls from the shared remote, and reruns nothing."""
+    remote = tmp_path / "remote"
+    dvc("remote", "add", "-d", "shared", str(remote), cwd=project)
+    dvc("push", cwd=project)
+    run(["git", "add", "-A"], project)
+    run(["git", "commit", "-qm", "repro"], project)
+    clone = tmp_path / "clone"
+    run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
+    assert not (clone / "build").exists()
+    dvc("pull", cwd=clone)
+    assert tree_bytes(clone / "build") == tree_bytes(project / "build")
+    status = dvc("status", cwd=clone)
+    assert "up to date" in status, status
+    out = dvc("repro", *DATA_STAGES, cwd=clone)
+    assert "Running stage" not in out, out
+    shutil.rmtree(clone)

@@ -1,0 +1,120 @@
+"""Loaders keep authored polygons (OBJ/OFF/PLY) and flatten triangle scenes (GLB/glTF/STL)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from lato2.mesh.io import load_mesh, parse_off, parse_ply
+from lato2.mesh.obj import MeshFormatError
+from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
+
+PENTA = [[0, 1, 2, 3, 4]]
+
+
+def _ply_header(fmt: str, nv: int, nf: int, count_type: str = "uchar") -> bytes:
+    return (
+        f"ply\nformat {fmt} 1.0\ncomment test\nelement vertex {nv}\n"
+        "property float x\nproperty float y\nproperty float z\nproperty float nx\n"
+        f"element face {nf}\nproperty list {count_type} int vertex_indices\n"
+        "property uchar red\nend_header\n"
+    ).encode()
+
+
+def _binary_ply(order: str, polys: list[list[int]]) -> bytes:
+    body = b"".join(np.array([*v, 0.0], f"{order}f4").tobytes() for v in CUBE_VERTS.tolist())
+    for p in polys:
+        body += np.array([len(p)], "u1").tobytes() + np.array(p, f"{order}i4").tobytes()
+        body += b"\x07"  # the per-face colour property after the list
+    fmt = "binary_little_endian" if order == "<" else "binary_big_endian"
+    return _ply_header(fmt, len(CUBE_VERTS), len(polys)) + body
+
+
+def test_obj_quads_ngons_negative_indices(tmp_path: Path) -> None:
+    text = (
+        "# comment\nmtllib x.mtl\no part\n"
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 1.5 0\nvt 0 0\nvn 0 0 1\n"
+        "f 1/1/1 2/1/1 3/1/1 4/1/1\n"  # quad with vt/vn
+        "f -5 -4 -3 -1 -2\n"  # pentagon by negative (relative) indices
+        "f 1 2 3\n"
+    )
+    (tmp_path / "m.obj").write_text(text)
+    m = load_mesh(tmp_path / "m.obj")
+    assert m.num_vertices == 5
+    assert m.face_size.tolist() == [4, 5, 3]
+    assert [p.tolist() for p in m.polygons()] == [[0, 1, 2, 3], [0, 1, 2, 4, 3], [0, 1, 2]]
+    assert m.counts() == {"num_tri": 1, "num_quad": 1, "num_ngon": 1}
+
+
+def test_off_polygons_and_header_variants() -> None:
+    v = "\n".join(" ".join(map(str, r)) for r in CUBE_VERTS.tolist())
+    f = "\n".join("4 " + " ".join(map(str, q)) + " 255 0 0" for q in CUBE_QUADS)  # colours
+    m = parse_off(f"OFF\n# c\n8 6 12\n{v}\n{f}\n".encode())
+    assert m.face_size.tolist() == [4] * 6 and len(m.edges()) == 12
+    same = parse_off(f"OFF 8 6 12\n{v}\n{f}\n".encode())  # counts on the header line
+    np.testing.assert_array_equal(same.face_index, m.face_index)
+    with pytest.raises(MeshFormatError, match="truncated"):
+        parse_off(f"OFF\n8 6 0\n{v}\n".encode())
+
+
+def test_ply_ascii_with_extra_properties() -> None:
+    verts = "\n".join(" ".join(map(str, [*r, 0.0])) for r in CUBE_VERTS.tolist())
+    faces = "\n".join(f"{len(q)} " + " ".join(map(str, q)) + " 7" for q in CUBE_QUADS)
+    m = parse_ply(_ply_header("ascii", 8, 6) + f"{verts}\n{faces}\n".encode())
+    np.testing.assert_allclose(m.vertices, CUBE_VERTS)
+    assert [p.tolist() for p in m.polygons()] == CUBE_QUADS
+
+
+@pytest.mark.parametrize("order", ["<", ">"])
+def test_ply_binary_both_endians(order: str) -> None:
+    polys = CUBE_QUADS[:5] + [[1, 5, 3], [5, 7, 3]]  # mixed sizes: the per-record path
+    m = parse_ply(_binary_ply(order, polys))
+    np.testing.assert_allclose(m.vertices, CUBE_VERTS)
+    assert [p.tolist() for p in m.polygons()] == polys
+
+
+def test_ply_vertex_index_name_and_errors() -> None:
+    data = _binary_ply("<", CUBE_QUADS).replace(b"vertex_indices", b"vertex_index")
+    assert parse_ply(data).num_faces == 6
+    with pytest.raises(MeshFormatError, match="truncated"):
+        parse_ply(_binary_ply("<", CUBE_QUADS)[:-10])
+    with pytest.raises(MeshFormatError, match="format"):
+        parse_ply(_binary_ply("<", CUBE_QUADS).replace(b"binary_little_endian", b"binary_x"))
+    with pytest.raises(MeshFormatError):
+        parse_ply(b"solid not a ply")
+
+
+def test_glb_box_and_stl(tmp_path: Path) -> None:
+    box = trimesh.creation.box(extents=(1.0, 2.0, 3.0))
+    for ext in ("glb", "stl"):
+        path = tmp_path / f"box.{ext}"
+        path.write_bytes(box.export(file_type=ext))
+        m = load_mesh(path)
+        assert m.num_faces == 12 and m.counts()["num_tri"] == 12
+        np.testing.assert_allclose(m.vertices.min(0), [-0.5, -1.0, -1.5], atol=1e-6)
+        np.testing.assert_allclose(m.vertices.max(0), [0.5, 1.0, 1.5], atol=1e-6)
+
+
+def test_gltf_scene_nodes_are_flattened_with_transforms(tmp_path: Path) -> None:
+    scene = trimesh.Scene()
+    box = trimesh.creation.box()
+    for name, x in (("left", -2.0), ("right", 3.0)):
+        scene.add_geometry(
+            box, node_name=name, transform=trimesh.transformations.translation_matrix([x, 0, 0])
+        )
+    scene.export(tmp_path / "s.gltf")
+    m = load_mesh(tmp_path / "s.gltf")
+    assert m.num_faces == 24
+    np.testing.assert_allclose(m.vertices.min(0), [-2.5, -0.5, -0.5], atol=1e-6)
+    np.testing.assert_allclose(m.vertices.max(0), [3.5, 0.5, 0.5], atol=1e-6)
+
+
+def test_unreadable_inputs_raise_format_error(tmp_path: Path) -> None:
+    (tmp_path / "g.glb").write_bytes(b"\x00\x01not a glb" * 50)
+    (tmp_path / "m.fbx").write_bytes(b"")
+    for name in ("g.glb", "m.fbx"):
+        with pytest.raises(MeshFormatError):
+            load_mesh(tmp_path / name)

@@ -1,0 +1,400 @@
+"""T-VAE: masks, equivariance, symmetric edge head, candidates, losses, pair decoding."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import torch.nn.functional as F
+
+from lato2.config.tvae import TVAEConfig
+from lato2.grid import voxelize
+from lato2.mesh.obj import load_obj
+from lato2.models import tvae as tvae_module
+from lato2.models.io import load_model, save_model
+from lato2.models.layers import Block, FourierEmbed, Rope3D, attend
+from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
+from lato2.models.masks import AdjacencyMask
+from lato2.models.topo_batch import TopoBatch, collate_meshes
+from lato2.models.tvae import TVAE
+from lato2.models.vertex_embed import quantize
+from lato2.topology.candidates import sample_candidates
+from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
+
+FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
+TINY = dict(width=32, heads=2, enc_depth=2, dec_depth=2, fourier_width=24, edge_hidden=16)
+
+
+def normalise(v: np.ndarray) -> np.ndarray:
+    lo, hi = v.min(0), v.max(0)
+    return (v - (lo + hi) / 2) / (hi - lo).max()
+
+
+def grid_mesh(nx: int = 5, ny: int = 4) -> tuple[np.ndarray, np.ndarray]:
+    """A wavy quad grid: vertices in [-0.5, 0.5]^3 and its polygon edges."""
+    x, y = np.meshgrid(np.linspace(-0.5, 0.5, nx), np.linspace(-0.4, 0.4, ny), indexing="ij")
+    v = np.stack([x.ravel(), y.ravel(), 0.2 * np.sin(3 * x.ravel() + 2 * y.ravel())], 1)
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    e = np.concatenate(
+        [
+            np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+            np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1),
+        ]
+    )
+    return v, e
+
+
+def model_with_latent(seed: int = 0, **kw: object) -> TVAE:
+    """Tiny model whose zero-initialised latent projection is randomised, so mu depends on
+    the input (with the zero init every latent is 0 and nothing could be tested)."""
+    torch.manual_seed(seed)
+    m = TVAE(TVAEConfig(**{**TINY, **kw})).eval()
+    torch.nn.init.normal_(m.to_latent.weight, std=0.5)
+    return m
+
+
+def batch_of(v: np.ndarray, e: np.ndarray) -> TopoBatch:
+    return collate_meshes([(v, e)])
+
+
+# ---------------------------------------------------------------------------- attention
+def test_masked_attention_matches_explicit_softmax_reference() -> None:
+    g = torch.Generator().manual_seed(1)
+    b, h, n, d = 2, 3, 37, 8
+    q, k, v = (torch.randn(b, h, n, d, generator=g) for _ in range(3))
+    edges = torch.cat(
+        [torch.randint(b, (60, 1), generator=g), torch.randint(n, (60, 2), generator=g)], 1
+    )
+    edges = edges[edges[:, 1] != edges[:, 2]]
+    allowed = torch.eye(n, dtype=torch.bool).repeat(b, 1, 1)
+    allowed[edges[:, 0], edges[:, 1], edges[:, 2]] = True
+    allowed[edges[:, 0], edges[:, 2], edges[:, 1]] = True
+    scores = q @ k.transpose(-1, -2) / math.sqrt(d)
+    scores = scores.masked_fill(~allowed[:, None], float("-inf"))
+    ref = torch.softmax(scores, -1) @ v
+    mask = AdjacencyMask(edges, b, n)
+    torch.testing.assert_close(attend(q, k, v, mask, max_dense_n=4096), ref, atol=1e-5, rtol=1e-5)
+    # query-chunked path (bounded memory for large N) gives the same answer
+    torch.testing.assert_close(attend(q, k, v, mask, max_dense_n=16), ref, atol=1e-5, rtol=1e-5)
+
+
+def test_rope_scores_depend_on_position_differences_only() -> None:
+    rope = Rope3D(head_dim=12)
+    g = torch.Generator().manual_seed(2)
+    q, k = torch.randn(1, 1, 5, 12, generator=g), torch.randn(1, 1, 5, 12, generator=g)
+    pos = torch.randint(0, 100, (1, 5, 3), generator=g)
+
+    def scores(p: torch.Tensor) -> torch.Tensor:
+        cs = rope.angles(p)
+        return rope(q, cs) @ rope(k, cs).transpose(-1, -2)
+
+    torch.testing.assert_close(
+        scores(pos), scores(pos + torch.tensor([7, -3, 50])), atol=1e-4, rtol=1e-4
+    )
+    assert not torch.allclose(scores(pos), scores(pos * 2), atol=1e-3)
+
+
+def test_adaln_block_starts_as_identity_and_needs_cond() -> None:
+    blk = Block(16, 2, cond_dim=8)
+    x = torch.randn(2, 5, 16)
+    torch.testing.assert_close(blk(x, None, cond=torch.randn(2, 8)), x)
+    with pytest.raises(ValueError, match="cond"):
+        blk(x, None)
+
+
+def test_fourier_frequencies_are_octaves_of_pi_and_quantisation_follows_grid() -> None:
+    emb = FourierEmbed(width=6 * 10, out_dim=4, max_log2=9)  # 1024 bins
+    torch.testing.assert_close(emb.freqs, math.pi * 2.0 ** torch.arange(10.0))
+    p = np.random.default_rng(0).uniform(-0.5, 0.5, (200, 3))
+    assert np.array_equal(quantize(torch.from_numpy(p), 64).numpy(), voxelize(p, 64))
+    with pytest.raises(ValueError, match="multiple of 6"):
+        FourierEmbed(width=64, out_dim=4, max_log2=9)
+    for bad in ([[0.6, 0.0, 0.0]], [[float("nan"), 0.0, 0.0]]):
+        with pytest.raises(ValueError, match="coordinates"):
+            quantize(torch.tensor(bad), 64)
+
+
+# ---------------------------------------------------------------------------- encoder
+def test_edges_enter_the_encoder_only_through_the_mask(monkeypatch: pytest.MonkeyPatch) -> None:
+    model = model_with_latent()
+    v, e = grid_mesh()
+    mu = model.encode(batch_of(v, e))[0]
+    # the same graph written differently (order, orientation, duplicates): same bits
+    same = np.concatenate([e[::-1, ::-1], e[:3]])
+    assert torch.equal(model.encode(batch_of(v, same))[0], mu)
+    # one edge changed: the latent changes
+    changed = e.copy()
+    changed[0] = [0, 7]
+    assert not torch.allclose(model.encode(batch_of(v, changed))[0], mu, atol=1e-4)
+    # no edges at all: exactly the encoder whose masked blocks see the identity mask only
+    empty = model.encode(batch_of(v, np.zeros((0, 2), np.int64)))[0]
+
+    class EyeOnly(AdjacencyMask):
+        def __init__(self, edges: torch.Tensor, batch: int, n: int) -> None:
+            super().__init__(edges[:0], batch, n)
+
+    monkeypatch.setattr(tvae_module, "AdjacencyMask", EyeOnly)
+    assert torch.equal(model.encode(batch_of(v, e))[0], empty)
+    assert torch.equal(model.encode(batch_of(v, changed))[0], empty)
+
+
+def test_decoder_never_sees_the_edges() -> None:
+    model = model_with_latent()
+    v, e = grid_mesh()
+    z = torch.randn(1, len(v), model.config.latent_dim)
+    h1 = model.decode(z, batch_of(v, e))
+    h2 = model.decode(z, batch_of(v, e[:5]))
+    assert torch.equal(h1, h2)
+
+
+def test_permuting_vertices_permutes_latents_and_adjacency() -> None:
+    model = model_with_latent()
+    v, e = grid_mesh()
+    perm = np.random.default_rng(3).permutation(len(v))
+    inv = np.argsort(perm)  # new index of each old vertex
+    out = model(batch_of(v, e), sample=False)
+    out_p = model(batch_of(v[perm], inv[e]), sample=False)
+    torch.testing.assert_close(out_p.mu[0], out.mu[0][perm], atol=1e-5, rtol=1e-4)
+    n = len(v)
+    full = decode_all_pairs(model.edge_head, out.h[0], threshold=1e-9)
+    full_p = decode_all_pairs(model.edge_head, out_p.h[0], threshold=1e-9)
+    assert full.num_scored == full_p.num_scored == n * (n - 1) // 2 == len(full.edges)
+    adj = torch.zeros(n, n)
+    adj[full.edges[:, 0], full.edges[:, 1]] = full.probs
+    adj_p = torch.zeros(n, n)
+    adj_p[full_p.edges[:, 0], full_p.edges[:, 1]] = full_p.probs
+    adj, adj_p = adj + adj.T, adj_p + adj_p.T
+    torch.testing.assert_close(adj_p, adj[perm][:, perm], atol=1e-5, rtol=1e-4)
+
+
+def test_batch_with_padding_equals_each_mesh_alone_and_chunked_attention_agrees() -> None:
+    model = model_with_latent()
+    big, small = grid_mesh(6, 5), grid_mesh(3, 3)
+    both = model(collate_meshes([big, small]), sample=False)
+    for b, mesh in enumerate((big, small)):
+        alone = model(batch_of(*mesh), sample=False)
+        n = len(mesh[0])
+        torch.testing.assert_close(both.h[b, :n], alone.h[0], atol=1e-5, rtol=1e-4)
+        torch.testing.assert_close(both.mu[b, :n], alone.mu[0], atol=1e-5, rtol=1e-4)
+    chunked = model_with_latent(dense_mask_max_n=16)
+    chunked.load_state_dict(model.state_dict())
+    torch.testing.assert_close(
+        chunked(collate_meshes([big, small]), sample=False).h, both.h, atol=1e-5, rtol=1e-4
+    )
+
+
+# ---------------------------------------------------------------------------- edge head
+def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> None:
+    torch.manual_seed(4)
+    model = TVAE(TVAEConfig(**{**TINY, "edge_depth": 2}))
+    h = torch.randn(2, 9, model.config.width)
+    ij = torch.combinations(torch.arange(9), 2)
+    b = torch.randint(2, (len(ij), 1))
+    fwd = torch.cat([b, ij], 1)
+    rev = torch.cat([b, ij.flip(1)], 1)
+    lf, lr = model.edge_head(h, fwd), model.edge_head(h, rev)
+    assert torch.equal(lf, lr)
+    flat = h.reshape(-1, h.shape[-1])
+    naive = model.edge_head.naive_logits(flat, b[:, 0] * 9 + ij[:, 0], b[:, 0] * 9 + ij[:, 1])
+    torch.testing.assert_close(lf, naive, atol=1e-5, rtol=1e-5)
+
+
+def test_chunked_all_pairs_decoding_equals_unchunked() -> None:
+    torch.manual_seed(5)
+    head = TVAE(TVAEConfig(**TINY)).edge_head
+    h = torch.randn(23, TINY["width"])
+    ref = decode_all_pairs(head, h, threshold=1e-9, chunk_size=10**6)
+    assert len(ref.edges) == ref.num_scored == 23 * 22 // 2
+    for chunk in (1, 7, 64):
+        out = decode_all_pairs(head, h, threshold=1e-9, chunk_size=chunk)
+        assert torch.equal(out.edges, ref.edges)
+        torch.testing.assert_close(out.probs, ref.probs, atol=1e-6, rtol=1e-6)
+    listed = decode_pairs(head, h, torch.combinations(torch.arange(23), 2), 1e-9, chunk_size=5)
+    assert torch.equal(listed.edges, ref.edges)
+    torch.testing.assert_close(listed.probs, ref.probs, atol=1e-6, rtol=1e-6)
+    # a real threshold keeps exactly the pairs at or above it
+    mid = float(ref.probs.median())
+    kept = decode_all_pairs(head, h, threshold=mid, chunk_size=7)
+    assert torch.equal(kept.edges, ref.edges[ref.probs >= mid])
+    with pytest.raises(ValueError, match="0 <= i < j"):
+        decode_pairs(head, h, torch.tensor([[3, 3]]))
+
+
+def test_knn_mode_scores_only_candidates_and_reports_recall() -> None:
+    v, e = grid_mesh()
+    torch.manual_seed(6)
+    head = TVAE(TVAEConfig(**TINY)).edge_head
+    h = torch.randn(len(v), TINY["width"])
+    out = decode_knn(head, h, v, k=2, threshold=1e-9, true_edges=e)
+    assert out.num_scored == len(out.edges) < len(v) * (len(v) - 1) // 2
+    d = np.linalg.norm(v[:, None] - v[None], axis=-1) + np.eye(len(v)) * 1e9
+    near = np.argsort(d, axis=1, kind="stable")[:, :2]
+    reachable = {
+        tuple(sorted(p)) for i in range(len(v)) for p in ((i, near[i, 0]), (i, near[i, 1]))
+    }
+    assert out.recall == pytest.approx(np.mean([tuple(x) in reachable for x in e.tolist()]))
+    assert knn_recall(v, e, k=len(v) - 1) == 1.0
+
+
+# ---------------------------------------------------------------------------- candidates
+def test_candidates_cover_positives_hard_negatives_and_are_deterministic() -> None:
+    v, e = grid_mesh(6, 5)
+    k, r = 3, 4
+    c = sample_candidates(v, e, k, r, torch.Generator().manual_seed(7))
+    pairs = c.pairs.numpy()
+    assert (pairs[:, 0] < pairs[:, 1]).all()  # canonical, so no self pairs
+    assert len(np.unique(pairs, axis=0)) == len(pairs)
+    cand = {tuple(p): lab for p, lab in zip(pairs.tolist(), c.labels.tolist(), strict=True)}
+    truth = {tuple(p) for p in e.tolist()}
+    assert all(cand.get(p) == 1.0 for p in truth)
+    assert sum(cand.values()) == len(truth)  # every other candidate is labelled negative
+    d = np.linalg.norm(v[:, None] - v[None], axis=-1)
+    for i in range(len(v)):
+        others = [
+            j
+            for j in np.argsort(d[i], kind="stable")
+            if j != i and tuple(sorted((i, j))) not in truth
+        ]
+        assert all(cand.get(tuple(sorted((i, int(j))))) == 0.0 for j in others[:k])
+    assert len(pairs) <= len(truth) + k * len(v) + r * len(v)
+    again = sample_candidates(v, e, k, r, torch.Generator().manual_seed(7))
+    assert torch.equal(again.pairs, c.pairs) and torch.equal(again.labels, c.labels)
+    other = sample_candidates(v, e, k, r, torch.Generator().manual_seed(8))
+    assert not torch.equal(other.pairs, c.pairs)
+    with pytest.raises(ValueError, match="self loop"):
+        sample_candidates(v, np.array([[2, 2]]), k, r, torch.Generator())
+    with pytest.raises(ValueError, match="out of range"):
+        sample_candidates(v, np.array([[0, len(v)]]), k, r, torch.Generator())
+
+
+# ---------------------------------------------------------------------------- losses
+def test_asymmetric_focal_loss_matches_hand_computation() -> None:
+    logits = torch.tensor([2.0, -1.0, 0.5, -4.0])
+    targets = torch.tensor([1.0, 0.0, 0.0, 1.0])
+
+    def sig(x: float) -> float:
+        return 1 / (1 + math.exp(-x))
+
+    def pos(x: float) -> float:
+        return -(1 - sig(x)) * math.log(sig(x))
+
+    def neg(x: float) -> float:
+        pm = max(sig(x) - 0.05, 0.0)
+        return -(pm**4) * math.log(1 - pm)
+
+    expected = (pos(2.0) + neg(-1.0) + neg(0.5) + pos(-4.0)) / 2  # two positives
+    assert float(asymmetric_focal_loss(logits, targets)) == pytest.approx(expected, rel=1e-6)
+    # a negative below the clip margin costs exactly nothing
+    assert float(asymmetric_focal_loss(torch.tensor([-5.0]), torch.tensor([0.0]))) == 0.0
+    with pytest.raises(ValueError, match="differ"):
+        asymmetric_focal_loss(logits, targets[:2])
+
+
+def test_gaussian_kl_known_values() -> None:
+    mu = torch.tensor([[1.0, 0.0]])
+    logvar = torch.tensor([[0.0, math.log(2.0)]])
+    expected = 0.5 * 1.0 + 0.5 * (2.0 - 1.0 - math.log(2.0))
+    assert float(gaussian_kl(mu, logvar)[0]) == pytest.approx(expected, rel=1e-6)
+    assert float(gaussian_kl(torch.zeros(3, 4), torch.zeros(3, 4)).abs().max()) == 0.0
+
+
+# ---------------------------------------------------------------------------- model
+def test_loss_is_deterministic_and_trains_every_parameter() -> None:
+    v, e = grid_mesh()
+    losses = []
+    for _ in range(2):
+        torch.manual_seed(9)
+        model = TVAE(TVAEConfig(**TINY)).train()
+        batch = collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(1))
+        out = model.loss(batch, generator=torch.Generator().manual_seed(2))
+        out["loss"].backward()
+        losses.append(out["loss"])
+    assert torch.equal(losses[0], losses[1])
+    assert all(p.grad is not None for p in model.parameters())
+    with pytest.raises(ValueError, match="candidate pairs"):
+        model.loss(batch_of(v, e))
+
+
+def test_deterministic_ablation_has_no_encoder_and_ignores_edges() -> None:
+    torch.manual_seed(10)
+    model = TVAE(TVAEConfig(**TINY, deterministic=True)).eval()
+    assert not any(
+        n.startswith(("encoder", "enc_", "to_latent")) for n, _ in model.named_parameters()
+    )
+    v, e = grid_mesh()
+    out = model(batch_of(v, e))
+    assert out.mu is None and torch.equal(out.h, model(batch_of(v, e[:3])).h)
+    batch = collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(1))
+    assert float(model.loss(batch)["kl"]) == 0.0
+    with pytest.raises(RuntimeError, match="no encoder"):
+        model.encode(batch)
+
+
+def test_save_load_roundtrip(tmp_path: Path) -> None:
+    model = model_with_latent(pair_mode="knn", infer_knn_k=4)
+    v, e = grid_mesh()
+    save_model(model, tmp_path, "tvae")
+    loaded = load_model(tmp_path, "tvae").eval()
+    assert isinstance(loaded, TVAE) and loaded.config == model.config
+    a, b = model.reconstruct(v, e), loaded.reconstruct(v, e)
+    assert torch.equal(a.edges, b.edges) and torch.equal(a.probs, b.probs)
+    assert a.recall is not None
+
+
+def test_bad_batches_are_rejected() -> None:
+    v, e = grid_mesh()
+    with pytest.raises(ValueError, match="padding"):
+        TopoBatch(
+            torch.zeros(1, 4, 3),
+            torch.tensor([[True, True, True, False]]),
+            torch.tensor([[0, 0, 3]]),
+        )
+    with pytest.raises(ValueError, match="coordinates"):
+        model_with_latent()(batch_of(v * 3, e))
+    with pytest.raises(ValueError, match="divisible"):
+        TVAEConfig(width=30, heads=4)
+
+
+def test_paper_scale_parameter_count_is_about_180m() -> None:
+    with torch.device("meta"):
+        model = TVAE(TVAEConfig.paper())
+    count = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    assert abs(count - 180e6) / 180e6 < 0.2, count
+
+
+# ---------------------------------------------------------------------------- overfit
+@pytest.mark.slow
+def test_overfits_a_real_quad_mesh_to_edge_f1_one() -> None:
+    mesh = load_obj(FOX)
+    v, e = normalise(mesh.vertices), mesh.edges()
+    assert mesh.counts()["num_quad"] > mesh.counts()["num_tri"]  # quad-dominant
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # the CPU is shared; one thread is faster than oversubscribing
+    try:
+        torch.manual_seed(0)
+        cfg = TVAEConfig(
+            width=64, heads=4, enc_depth=4, dec_depth=2, fourier_width=48, kl_weight=1e-6
+        )
+        model = TVAE(cfg)
+        opt = torch.optim.Adam(model.parameters(), lr=5e-3)
+        gen = torch.Generator().manual_seed(0)
+        truth = {tuple(x) for x in e.tolist()}
+        f1 = 0.0
+        for step in range(1, 401):
+            model.train()
+            batch = collate_meshes([(v, e)], cfg.knn_k, 32, gen)
+            loss = model.loss(batch)["loss"]
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            if step % 25 == 0:
+                pred = {tuple(x) for x in model.eval().reconstruct(v, e).edges.tolist()}
+                f1 = 2 * len(pred & truth) / (len(pred) + len(truth))
+                if f1 == 1.0:
+                    break
+    finally:
+        torch.set_num_threads(threads)
+    assert f1 == 1.0, f"edge F1 {f1:.4f} after {step} steps"
