@@ -48,4 +48,9 @@ split:
   salt: ""
 metrics:
   num_points: 10000
-
+topo:
+  max_face_sides: 4
+  min_wedge_fraction: 0.5
+  weak_edge_prob: 0.5
+  refine_passes: 1
+  max_ngon_nonplanarity: 0.25

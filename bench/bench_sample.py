@@ -42,13 +42,15 @@ def reference(mesh: PolyMesh, num_points: int, seed: int) -> np.ndarray:
     return np.concatenate([points, tm.face_normals[face], d.reshape(-1, 9)], axis=1)
 
 
-def _best(fn: Callable[[], object], repeats: int) -> float:
-    times = []
+def _best_interleaved(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Best wall time of each function, alternating them so load changes hit both alike."""
+    best = dict.fromkeys(fns, float("inf"))
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            best[name] = min(best[name], time.perf_counter() - t0)
+    return best
 
 
 def main() -> None:
@@ -56,15 +58,19 @@ def main() -> None:
     ap.add_argument("--mesh", type=Path, default=DEFAULT_MESH)
     ap.add_argument("--points", type=int, default=819_200)
     ap.add_argument("--fine-res", type=int, default=1024)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
 
     mesh = cluster_vertices(normalize(load_obj(args.mesh)), args.fine_res).mesh
     print(f"mesh: {args.mesh.name} V={mesh.num_vertices} F={mesh.num_faces} K={args.points}")
-    ours = _best(
-        lambda: sample_vdf(mesh, args.points, rng_for(0, "sample", "bench"), True), args.repeats
+    best = _best_interleaved(
+        {
+            "ours": lambda: sample_vdf(mesh, args.points, rng_for(0, "sample", "bench"), True),
+            "ref": lambda: reference(mesh, args.points, 0),
+        },
+        args.repeats,
     )
-    ref = _best(lambda: reference(mesh, args.points, 0), args.repeats)
+    ours, ref = best["ours"], best["ref"]
     print(f"ours_s: {ours:.4f}")
     print(f"trimesh_reference_s: {ref:.4f}")
     print(f"speedup_vs_trimesh: {ref / ours:.2f}")

@@ -161,3 +161,33 @@ def test_bad_inputs_raise() -> None:
     odd = random_sparse([10], res=5, channels=2)
     with pytest.raises(ValueError, match="even res"):
         down_conv3d(odd, torch.randn(8, 2, 2))
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_bf16_autocast_forward_and_backward(algo: str) -> None:
+    x = random_sparse([200, 100], res=8, channels=8, seed=8)
+    conv = SubMConv3d(8, 8, algo=algo)
+    f = x.feats.clone().requires_grad_(True)
+    ref = conv(x.replace(f)).feats
+    ref.square().sum().backward()
+    ref_fgrad, ref_wgrad = f.grad.clone(), conv.weight.grad.clone()
+    f.grad, conv.weight.grad = None, None
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = conv(x.replace(f)).feats
+    assert out.dtype == torch.bfloat16
+    out.float().square().sum().backward()
+    assert f.grad.dtype == torch.float32 and conv.weight.grad.dtype == torch.float32
+    torch.testing.assert_close(out.float(), ref, rtol=0.05, atol=0.05)
+    torch.testing.assert_close(f.grad, ref_fgrad, rtol=0.1, atol=0.1)
+    torch.testing.assert_close(conv.weight.grad, ref_wgrad, rtol=0.1, atol=0.5)
+
+
+def test_empty_tensor() -> None:
+    x = SparseTensor(torch.zeros(0, 4, dtype=torch.long), torch.zeros(0, 3), res=4, batch_size=2)
+    for algo in ALGOS:
+        f = x.feats.clone().requires_grad_(True)
+        y = SubMConv3d(3, 5, algo=algo)(x.replace(f))
+        assert y.feats.shape == (0, 5)
+        y.feats.sum().backward()
+        assert f.grad.shape == (0, 3)
+    assert down_conv3d(x, torch.randn(8, 3, 2)).feats.shape == (0, 2)

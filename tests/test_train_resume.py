@@ -50,10 +50,19 @@ def _eval(model):
     return {"out_mean": model(x).mean().item()}
 
 
-def _run(out, loss=toy_loss, **over):
+def _run(out, loss=toy_loss, restart_on_mismatch=False, **over):
     torch.manual_seed(0)
     model = ToyMLP(dropout=0.2)
-    return fit(model, ToyDataset(24), loss, TrainConfig(**{**CFG, **over}), out, eval_fn=_eval)
+    cfg = TrainConfig(**{**CFG, **over})
+    return fit(
+        model,
+        ToyDataset(24),
+        loss,
+        cfg,
+        out,
+        eval_fn=_eval,
+        restart_on_mismatch=restart_on_mismatch,
+    )
 
 
 @pytest.fixture(autouse=True)
@@ -108,7 +117,13 @@ def test_resume_with_other_settings_is_refused(tmp_path):
     with pytest.raises(ResumeMismatchError, match=r"lr: 0.01 -> 0.02"):
         _run(tmp_path, lr=2e-2)
     # runtime-only knobs may change
-    assert _run(tmp_path, log_every=5, checkpoint_every=4).step == 10
+    assert _run(tmp_path, log_every=5, checkpoint_every=4).resumed_from == 3
+    # or the stale checkpoint is dropped on request, and the run equals a fresh one
+    with pytest.warns(UserWarning, match="starting over"):
+        restarted = _run(tmp_path, lr=2e-2, restart_on_mismatch=True)
+    fresh = _run(tmp_path / "fresh", lr=2e-2)
+    assert restarted.resumed_from is None
+    assert torch.equal(next(restarted.model.parameters()), next(fresh.model.parameters()))
 
 
 def test_rerun_of_a_finished_run_keeps_its_weights(tmp_path):

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-import torch.nn.functional as F
 
 from lato2.config.tvae import TVAEConfig
 from lato2.grid import voxelize

@@ -251,3 +251,14 @@ def test_edge_adjacency_matches_polymesh_edges() -> None:
     adj = edge_adjacency(mesh, np.ones(len(tris), bool))
     assert np.array_equal(adj.edges, mesh.edges())
     assert (adj.tri[:, 0] >= 0).all()
+
+
+def test_cancelling_edge_normals_fall_back_to_the_first_face() -> None:
+    """A sheet folded flat with inconsistent winding: the two face normals sum to zero."""
+    v = np.array([[-0.4, 0, 0], [0.4, 0, 0], [0.0, 0.4, 0], [0.2, 0.3, 0]])
+    mesh = PolyMesh.from_polygons(v, [[0, 1, 2], [1, 0, 3]])
+    s = sample_vdf(mesh, K, _rng(), False)
+    _, idx = _targets(mesh, s)
+    shared = (s.mode >= 2) & np.array([set(e) == {0, 1} for e in idx[:, :2].tolist()])
+    assert shared.sum() > 0
+    assert np.allclose(s.normals[shared], [0, 0, 1])

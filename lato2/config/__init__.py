@@ -15,6 +15,7 @@ from lato2.config.metrics import MetricsConfig
 from lato2.config.sample import SampleConfig
 from lato2.config.split import SplitConfig
 from lato2.config.synth import SynthConfig
+from lato2.config.topo import TopoConfig
 
 
 class ParamsError(ValueError):
@@ -29,6 +30,7 @@ class Params(Section):
     grid: GridConfig = GridConfig()
     split: SplitConfig = SplitConfig()
     metrics: MetricsConfig = MetricsConfig()
+    topo: TopoConfig = TopoConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:

@@ -16,7 +16,7 @@ class TopoConfig(Section):
         0.5, ge=0.0, le=1.0, description="edges below this probability are no chords/rotation"
     )
     refine_passes: int = Field(
-        2, ge=0, le=8, description="re-rank with vertex normals taken from the faces found"
+        1, ge=0, le=8, description="re-rank with vertex normals taken from the faces found"
     )
     max_ngon_nonplanarity: float = Field(
         0.25, ge=0.0, description="n-gon corners' RMS distance to their plane / RMS edge length"

@@ -26,7 +26,9 @@ POINT_KEYS: tuple[str, ...] = ("points", "normals", "vdf", "mode")
 class _Shard:
     def __init__(self, path: Path) -> None:
         self.group = zarr.open_group(store=str(path), mode="r")
-        self.offsets = {n: self.group[f"{n}_offsets"][...] for n in ARRAYS}
+        table = self.group["offsets"][...]
+        columns = self.group.attrs["offset_columns"]
+        self.offsets = {n: table[:, columns.index(n)] for n in ARRAYS}
         self.arrays = {n: self.group[n] for n in ARRAYS}
 
 

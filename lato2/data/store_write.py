@@ -3,9 +3,10 @@
 Layout of ``STORE/``:
 
 - ``shards/<k:05d>/``: one Zarr v3 group per ``sample.meshes_per_shard`` input meshes (in id
-  order). Each array of ``record.ARRAYS`` is concatenated over the group's meshes, with
-  ``<name>_offsets`` (int64 [M+1]) giving each mesh's rows; group attributes hold ``ids``,
-  ``splits``, ``folders``, ``sources`` and ``num_collisions`` (one entry per stored mesh).
+  order). Each array of ``record.ARRAYS`` is concatenated over the group's meshes; the
+  ``offsets`` table (int64 [M+1, A], column a for array ``attrs["offset_columns"][a]``) gives
+  each mesh's rows: mesh j of array a is rows offsets[j, a]:offsets[j+1, a]. Group attributes
+  also hold ``ids``, ``splits``, ``folders``, ``sources``, ``num_collisions`` (one per mesh).
   Arrays are written with the sharding codec (one file per array) around zstd chunks; point
   arrays are chunked one mesh per chunk, so reading a mesh touches one chunk.
 - ``index.json`` (id -> shard, local index, split; the params used), ``manifest.csv`` (one
@@ -76,18 +77,20 @@ def write_shard(path: Path, records: Sequence[MeshRecord], params: Params) -> No
             "folders": [r.folder for r in ok],
             "ids": [r.id for r in ok],
             "num_collisions": [r.stats["num_collisions"] for r in ok],
+            "offset_columns": list(ARRAYS),
             "sources": [r.source for r in ok],
             "splits": [r.split for r in ok],
         }
     )
     level = params.sample.zstd_level
-    for name, (dtype, row) in ARRAYS.items():
+    offsets = np.zeros((len(ok) + 1, len(ARRAYS)), np.int64)
+    for a, (name, (dtype, row)) in enumerate(ARRAYS.items()):
         parts = [r.arrays[name] for r in ok]
         data = np.concatenate(parts) if parts else np.zeros((0, *row), dtype)
-        offsets = np.concatenate([[0], np.cumsum([len(p) for p in parts])]).astype(np.int64)
+        offsets[1:, a] = np.cumsum([len(p) for p in parts])
         rows = params.sample.num_points if name in POINT_ARRAYS else MESH_CHUNK_ROWS
         _write_array(group, name, data.astype(dtype, copy=False), rows, level)
-        _write_array(group, f"{name}_offsets", offsets, MESH_CHUNK_ROWS, level)
+    _write_array(group, "offsets", offsets, MESH_CHUNK_ROWS, level)
 
 
 def _rows(records: Sequence[MeshRecord], shard: int) -> list[dict[str, Any]]:

@@ -3,6 +3,7 @@
 ``logit(i,j) = (f(h_i ⊕ h_j) + f(h_j ⊕ h_i)) / 2`` where f is an MLP. Its first layer
 ``W[h_i; h_j] + b = A h_i + B h_j + b`` is split, so ``P = A h + b`` and ``Q = B h`` are
 computed once per vertex and a pair costs an add plus the small remaining layers.
+The activation is ReLU: it runs in place, which matters when all N^2/2 pairs are scored.
 """
 
 from __future__ import annotations
@@ -10,6 +11,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+_BLOCK_FLOATS = 1 << 18  # pre-activation block for all-pairs scoring: ~1 MiB, cache-sized
 
 
 class EdgeHead(nn.Module):
@@ -26,10 +29,40 @@ class EdgeHead(nn.Module):
 
     def score(self, s: Tensor) -> Tensor:
         """The layers after the first, on pre-activations ``s = A h_i + B h_j + b``."""
-        x = F.gelu(s)
+        x = F.relu(s)
         for layer in self.hidden:
-            x = F.gelu(layer(x))
+            x = F.relu(layer(x))
         return self.out(x).squeeze(-1)
+
+    def _score_inplace(self, s: Tensor) -> Tensor:
+        """`score`, consuming the buffer ``s`` (no allocation for the widest tensor)."""
+        x = s.clamp_(min=0)
+        for layer in self.hidden:
+            x = F.relu(layer(x))
+        return F.linear(x, self.out.weight, self.out.bias).squeeze(-1)
+
+    def grid_logits(self, p_rows: Tensor, q_rows: Tensor, p_cols: Tensor, q_cols: Tensor) -> Tensor:
+        """Symmetric logits ``[R,C]`` of every (row, col) vertex combination.
+
+        Column blocks keep the ``[r, c, hidden]`` pre-activation in cache and reuse one
+        buffer; this is what makes all-pairs decoding memory-bound rather than GEMM-bound.
+        """
+        r, c, k = p_rows.shape[0], p_cols.shape[0], p_rows.shape[1]
+        rs = min(r, 16)
+        cs = max(1, _BLOCK_FLOATS // (k * rs))
+        out = p_rows.new_empty(r, c)
+        buf = p_rows.new_empty(rs, min(cs, c), k)
+        for r0 in range(0, r, rs):
+            r1 = min(r, r0 + rs)
+            pr, qr = p_rows[r0:r1, None], q_rows[r0:r1, None]
+            for c0 in range(0, c, cs):
+                c1 = min(c, c0 + cs)
+                blk = buf[: r1 - r0, : c1 - c0]
+                torch.add(pr, q_cols[None, c0:c1], out=blk)
+                ij = self._score_inplace(blk)
+                torch.add(qr, p_cols[None, c0:c1], out=blk)
+                out[r0:r1, c0:c1] = 0.5 * (ij + self._score_inplace(blk))
+        return out
 
     def pair_logits(self, p: Tensor, q: Tensor, a: Tensor, b: Tensor) -> Tensor:
         """Logits of pairs (a, b) given flat projections ``p, q`` of shape ``[T,hidden]``."""

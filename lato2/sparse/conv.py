@@ -10,12 +10,13 @@ Two algorithms compute the same submanifold conv from the cached kernel map:
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 from torch import Tensor, nn
+from torch.autograd.function import once_differentiable
 
-from lato2.sparse.kernel_map import down_map, subm_kernel_map
+from lato2.sparse.kernel_map import SubmKernelMap, down_map, subm_kernel_map
 from lato2.sparse.tensor import SparseTensor
 
 Backend = Literal["torch", "spconv"]
@@ -28,8 +29,71 @@ def conv3d_weight_to_sparse(weight: Tensor) -> Tensor:
     return weight.permute(2, 3, 4, 1, 0).reshape(-1, c_in, c_out)
 
 
+IM2COL_CHUNK_ROWS = 16384
+
+
+def _conv_fwd(f: Tensor, weight: Tensor, kmap: SubmKernelMap, algo: ConvAlgo) -> Tensor:
+    """``out[o] = sum_k f[nbr[o, k]] @ weight[k]`` (misses read a zero row)."""
+    kk, c_in, _ = weight.shape
+    if algo == "im2col":
+        padded = torch.cat([f, f.new_zeros(1, c_in)])
+        w = weight.reshape(kk * c_in, -1)
+        chunks = [
+            padded[kmap.nbr[s : s + IM2COL_CHUNK_ROWS]].reshape(-1, kk * c_in) @ w
+            for s in range(0, max(len(f), 1), IM2COL_CHUNK_ROWS)
+        ]
+        return torch.cat(chunks)
+    centre = kk // 2
+    out = f @ weight[centre]
+    for j, (in_rows, out_rows) in enumerate(kmap.pairs):
+        if j != centre and in_rows.numel():
+            out.index_add_(0, out_rows, (f[in_rows] @ weight[j]).to(out.dtype))
+    return out
+
+
+def _weight_grad(f: Tensor, g: Tensor, kmap: SubmKernelMap, algo: ConvAlgo) -> Tensor:
+    """``dW[k] = sum_o f[nbr[o, k]]^T g[o]``, recomputing the gathers instead of storing them."""
+    kk, c_in = kmap.nbr.shape[1], f.shape[1]
+    if algo == "im2col":
+        padded = torch.cat([f, f.new_zeros(1, c_in)])
+        gw = f.new_zeros(kk * c_in, g.shape[1])
+        for s in range(0, len(f), IM2COL_CHUNK_ROWS):
+            cols = padded[kmap.nbr[s : s + IM2COL_CHUNK_ROWS]].reshape(-1, kk * c_in)
+            gw += cols.T @ g[s : s + IM2COL_CHUNK_ROWS]
+        return gw.reshape(kk, c_in, -1)
+    return torch.stack([f[i].T @ g[o] for i, o in kmap.pairs])
+
+
+class _SubmConv(torch.autograd.Function):
+    """Memory-lean autograd: saves only feats and weight. A submanifold map is symmetric
+    (``o = i + d`` iff ``i = o - d``), so the feature gradient is the same conv applied to
+    the output gradient with the kernel mirrored and transposed: a gather, no scatter of
+    duplicates, hence fast and deterministic."""
+
+    @staticmethod
+    def forward(  # type: ignore[override]
+        ctx: Any, f: Tensor, weight: Tensor, kmap: SubmKernelMap, algo: ConvAlgo
+    ) -> Tensor:
+        ctx.save_for_backward(f, weight)
+        ctx.kmap, ctx.algo = kmap, algo
+        return _conv_fwd(f, weight, kmap, algo)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx: Any, g: Tensor) -> tuple[Tensor | None, Tensor | None, None, None]:
+        f, weight = ctx.saved_tensors
+        dt = g.dtype  # under autocast the forward ran (and g arrives) in the autocast dtype
+        gf = gw = None
+        if ctx.needs_input_grad[0]:
+            mirrored = weight.to(dt).flip(0).transpose(1, 2)
+            gf = _conv_fwd(g, mirrored, ctx.kmap, ctx.algo).to(f.dtype)
+        if ctx.needs_input_grad[1]:
+            gw = _weight_grad(f.to(dt), g, ctx.kmap, ctx.algo).to(weight.dtype)
+        return gf, gw, None, None
+
+
 def subm_conv3d(
-    x: SparseTensor, weight: Tensor, bias: Tensor | None = None, algo: ConvAlgo = "gather_scatter"
+    x: SparseTensor, weight: Tensor, bias: Tensor | None = None, algo: ConvAlgo = "im2col"
 ) -> SparseTensor:
     """Submanifold conv: output at exactly the input voxels, equal to a dense ``conv3d`` with
     padding K//2 on the zero-filled grid, read at the active voxels."""
@@ -39,21 +103,11 @@ def subm_conv3d(
         raise ValueError(
             f"weight {tuple(weight.shape)} does not fit K^3 x {x.num_channels} x C_out"
         )
-    kmap = subm_kernel_map(x, k)
-    f = x.feats
-    if algo == "im2col":
-        padded = torch.cat([f, f.new_zeros(1, c_in)])
-        out = padded[kmap.nbr].reshape(f.shape[0], kk * c_in) @ weight.reshape(kk * c_in, -1)
-    elif algo == "gather_scatter":
-        centre = kk // 2
-        out = f @ weight[centre]
-        for j, (in_rows, out_rows) in enumerate(kmap.pairs):
-            if j != centre and in_rows.numel():
-                out.index_add_(0, out_rows, f[in_rows] @ weight[j])
-    else:
+    if algo not in ("gather_scatter", "im2col"):
         raise ValueError(f"unknown conv algo {algo!r}; use 'gather_scatter' or 'im2col'")
+    out = _SubmConv.apply(x.feats, weight, subm_kernel_map(x, k), algo)
     if bias is not None:
-        out = out + bias
+        out = out + bias.to(out.dtype)
     return x.replace(out)
 
 
@@ -68,7 +122,7 @@ def down_conv3d(x: SparseTensor, weight: Tensor, bias: Tensor | None = None) -> 
     blocks = blocks.index_put((m.parent, m.child), x.feats)
     out = blocks.reshape(n_out, 8 * c_in) @ weight.reshape(8 * c_in, -1)
     if bias is not None:
-        out = out + bias
+        out = out + bias.to(out.dtype)
     return SparseTensor(m.coords, out, x.res // 2, x.batch_size, cache=m.cache, check=False)
 
 
@@ -116,7 +170,7 @@ class SubMConv3d(_SparseConvBase):
         kernel_size: int = 3,
         bias: bool = True,
         backend: Backend = "torch",
-        algo: ConvAlgo = "gather_scatter",
+        algo: ConvAlgo = "im2col",
     ) -> None:
         super().__init__(kernel_size**3, in_channels, out_channels, bias, backend)
         self.kernel_size, self.algo = kernel_size, algo

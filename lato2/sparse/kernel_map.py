@@ -63,11 +63,11 @@ def _build_subm(x: SparseTensor, kernel_size: int) -> SubmKernelMap:
     pos = torch.searchsorted(sorted_keys, query).clamp_(max=n - 1)
     hit = sorted_keys[pos] == query
     nbr = torch.where(hit, perm[pos], torch.full_like(pos, n))
-    pairs = []
-    for k in range(len(delta)):
-        out_rows = torch.nonzero(hit[:, k]).squeeze(1)
-        pairs.append((nbr[out_rows, k], out_rows))
-    return SubmKernelMap(nbr, tuple(pairs))
+    k_idx, out_rows = torch.nonzero(hit.T, as_tuple=True)  # grouped by offset, rows ascending
+    counts = torch.bincount(k_idx, minlength=len(delta)).tolist()
+    in_rows = nbr[out_rows, k_idx]
+    pairs = tuple(zip(in_rows.split(counts), out_rows.split(counts), strict=True))
+    return SubmKernelMap(nbr, pairs)
 
 
 def subm_kernel_map(x: SparseTensor, kernel_size: int = 3) -> SubmKernelMap:

@@ -71,5 +71,5 @@ class SparseSubdivide(nn.Module):
         out = x.feats @ self.weight.reshape(self.in_channels, -1)
         out = out.reshape(-1, self.weight.shape[2])
         if self.bias is not None:
-            out = out + self.bias
+            out = out + self.bias.to(out.dtype)
         return subdivide(x, out)

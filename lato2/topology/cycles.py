@@ -62,3 +62,31 @@ def chordless_quads(g: Graph, chords: Graph | None = None) -> np.ndarray:
     p, q = p[keep], q[keep]
     quads = np.stack([x[p], m[p], y[p], m[q]], 1)
     return quads if len(quads) else np.zeros((0, 4), np.int64)
+
+
+def covered_triangles(x: np.ndarray, g: Graph, tri: np.ndarray, flat: float = 0.25) -> np.ndarray:
+    """[T] bool: a common neighbour of all three corners lies inside the triangle, near its
+    plane. Such a 3-cycle is the outline of a fan (a flattened tetrahedron), not a face; at
+    degree-3 corners the rotation system alone cannot tell."""
+    if not len(tri):
+        return np.zeros(0, bool)
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    deg = g.degree[a]
+    rows = np.repeat(np.arange(len(tri)), deg)
+    d = g.nbr[
+        np.repeat(g.indptr[a], deg)
+        + np.arange(int(deg.sum()))
+        - np.repeat(np.cumsum(deg) - deg, deg)
+    ]
+    ok = (d != b[rows]) & (d != c[rows]) & g.has_edge(b[rows], d) & g.has_edge(c[rows], d)
+    rows, d = rows[ok], d[ok]
+    pa, pb, pc, pd = x[a[rows]], x[b[rows]], x[c[rows]], x[d]
+    n = np.cross(pb - pa, pc - pa)
+    area2 = np.linalg.norm(n, axis=1)
+    nn = n / np.maximum(area2, 1e-300)[:, None]
+    height = np.abs(((pd - pa) * nn).sum(1))
+    inside = np.ones(len(rows), bool)
+    for p, q in ((pa, pb), (pb, pc), (pc, pa)):
+        inside &= (np.cross(q - p, pd - p) * nn).sum(1) > 0
+    hit = inside & (height < flat * np.sqrt(area2))
+    return np.bincount(rows[hit], minlength=len(tri)) > 0

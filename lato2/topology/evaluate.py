@@ -9,9 +9,7 @@ from lato2.metrics.sets import SetScores, polygon_prf
 SIZE_CLASSES = {"tri": (3, 3), "quad": (4, 4), "ngon": (5, 10**9)}
 
 
-def face_scores(
-    pred: Sequence[Sequence[int]], gt: Sequence[Sequence[int]]
-) -> dict[str, SetScores]:
+def face_scores(pred: Sequence[Sequence[int]], gt: Sequence[Sequence[int]]) -> dict[str, SetScores]:
     """``all`` plus one entry per size class; a class absent from both sets scores 1."""
     out = {"all": polygon_prf(pred, gt)}
     for name, (lo, hi) in SIZE_CLASSES.items():

@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from lato2.config.topo import TopoConfig
-from lato2.topology.cycles import chordless_quads, triangles
+from lato2.mesh.obj import save_obj
+from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.cycles import chordless_quads, covered_triangles, triangles
 from lato2.topology.graph import build_graph
 from lato2.topology.ngons import trace_ngons
 from lato2.topology.orient import corner_normals, orient
-from lato2.topology.rotation import build_rotation, corner_key
-from lato2.topology.select import Candidates, base_score, score, select
+from lato2.topology.rotation import build_rotation
+from lato2.topology.select import Candidates, base_score, corner_slots, score, select
 
 
 def recover_candidates(
@@ -31,19 +35,20 @@ def recover_candidates(
         raise ValueError("vertices must be finite")
     g = build_graph(len(x), edges, edge_prob)
     strong = g.subgraph(g.prob >= cfg.weak_edge_prob) if edge_prob is not None else g
-    blocks = [triangles(g)]
+    tri = triangles(g)
+    blocks = [tri[~covered_triangles(x, g, tri)]]
     if max_face_sides >= 4:
         blocks.append(chordless_quads(g, strong))
     cands = Candidates.from_blocks(blocks)
-    prv, nxt = cands.neighbours()
-    sa, sb = strong.slot(cands.verts, prv), strong.slot(cands.verts, nxt)
-    ok = (sa >= 0) & (sb >= 0)
-    corners = np.unique(corner_key(sa[ok], sb[ok], len(strong.src)))
+    slots = corner_slots(g, strong, cands)
+    ok = (slots.strong_a >= 0) & (slots.strong_b >= 0)
+    pairs = np.sort(np.stack([slots.strong_a[ok], slots.strong_b[ok]], 1), 1)
+    corners = np.unique(pairs, axis=0) if len(pairs) else pairs
     normal, rot = None, None
     base = base_score(x, g, cands)
     for _ in range(1 + cfg.refine_passes):
         rot = build_rotation(x, strong, corners, normal, rot)
-        sc = score(x, g, strong, rot, cands, base)
+        sc = score(g, rot, cands, slots, base)
         tiers = np.unique(sc.wedge_frac)[::-1]
         chosen = orient(cands.subset(select(sc, g.num_edges, cfg.min_wedge_fraction, tiers)), x)
         normal = corner_normals(chosen, x)
@@ -58,10 +63,43 @@ def recover_faces(
     edges: np.ndarray,
     edge_prob: np.ndarray | None = None,
     max_face_sides: int = 4,
+    cfg: TopoConfig | None = None,
 ) -> list[list[int]]:
     """Polygon faces of the graph ``(vertices, edges)``, consistently wound where possible.
 
-    Triangles are 3-cycles, quads chordless 4-cycles; ``edge_prob`` [E] (optional) ranks
-    competing cycles and lets an improbable diagonal be ignored as a chord.
+    Triangles are 3-cycles, quads chordless 4-cycles, n-gons (``max_face_sides`` > 4) traced
+    face orbits; each edge ends up in at most two faces. ``edge_prob`` [E] (optional) ranks
+    competing cycles, and an edge below ``cfg.weak_edge_prob`` is no chord and no rotation
+    neighbour, so an improbable diagonal cannot split a quad.
     """
-    return recover_candidates(vertices, edges, edge_prob, max_face_sides).polygons()
+    return recover_candidates(vertices, edges, edge_prob, max_face_sides, cfg).polygons()
+
+
+def recover_mesh(
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    edge_prob: np.ndarray | None = None,
+    max_face_sides: int = 4,
+    cfg: TopoConfig | None = None,
+) -> tuple[PolyMesh, PolyMesh]:
+    """(polygon mesh, fan-triangulated copy) of the recovered faces."""
+    x = np.asarray(vertices, dtype=np.float64)
+    poly = PolyMesh.from_polygons(x, recover_faces(x, edges, edge_prob, max_face_sides, cfg))
+    tris, _ = poly.triangulate()
+    return poly, PolyMesh.from_triangles(x, tris)
+
+
+def write_recovered(
+    poly_path: str | Path,
+    tri_path: str | Path,
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    edge_prob: np.ndarray | None = None,
+    max_face_sides: int = 4,
+    cfg: TopoConfig | None = None,
+) -> tuple[PolyMesh, PolyMesh]:
+    """``recover_mesh``, then write the polygon OBJ (quads kept) and the triangulated OBJ."""
+    poly, tri = recover_mesh(vertices, edges, edge_prob, max_face_sides, cfg)
+    save_obj(poly_path, poly)
+    save_obj(tri_path, tri)
+    return poly, tri

@@ -56,9 +56,7 @@ def decode_all_pairs(
     while r0 < n - 1:
         cols = n - r0 - 1  # columns r0+1 .. n-1
         r1 = min(n - 1, r0 + max(1, chunk_size // cols))
-        pi, qi = p[r0:r1, None], q[r0:r1, None]
-        pj, qj = p[None, r0 + 1 :], q[None, r0 + 1 :]
-        logit = 0.5 * (head.score(pi + qj) + head.score(pj + qi))  # [R, cols]
+        logit = head.grid_logits(p[r0:r1], q[r0:r1], p[r0 + 1 :], q[r0 + 1 :])  # [R, cols]
         i = torch.arange(r0, r1, device=h.device)[:, None]
         j = torch.arange(r0 + 1, n, device=h.device)[None]
         prob = torch.sigmoid(logit)

@@ -77,12 +77,6 @@ def _order(g: Graph, ang: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return order, min_gap
 
 
-def corner_key(slot_a: np.ndarray, slot_b: np.ndarray, num_slots: int) -> np.ndarray:
-    """One integer per unordered pair of slots (a corner wedge (v; a, b))."""
-    lo, hi = np.minimum(slot_a, slot_b), np.maximum(slot_a, slot_b)
-    return lo * (num_slots + 1) + hi
-
-
 def _successor(g: Graph, order: np.ndarray) -> np.ndarray:
     nxt = np.arange(1, len(order) + 1)
     has = g.degree > 0
@@ -107,7 +101,7 @@ def build_rotation(
     Candidates: the three principal axes of the unit edge directions, their mean, the
     coordinate axes (hard-surface art is often axis-aligned) and ``normal`` (e.g. from the
     faces found so far; zero rows are ignored). Per vertex the winner is the one whose wedges
-    are most often corners of a candidate cycle (``corners``: sorted ``corner_key`` values),
+    are most often corners of a candidate cycle (``corners``: unique slot pairs ``[C,2]``),
     ties broken by the largest smallest angular gap between projected neighbours. With
     ``prev`` only its normals and ``normal`` compete (a cheap refinement pass).
     """
@@ -128,9 +122,10 @@ def build_rotation(
         order, gap = _order(g, _angles(u, g.src, cand))
         merit = np.minimum(gap, 2 * np.pi) / (2 * np.pi + 1)
         if corners is not None and len(corners):
-            key = corner_key(slots, _successor(g, order), ns)
-            pos = np.minimum(np.searchsorted(corners, key), len(corners) - 1)
-            merit = merit + np.bincount(g.src, corners[pos] == key, nv)
+            succ = _successor(g, order)
+            ca, cb = corners[:, 0], corners[:, 1]
+            hit = (succ[ca] == cb) | (succ[cb] == ca)
+            merit = merit + np.bincount(g.src[ca], hit, nv)
         better = merit > best + 1e-12
         chosen[better] = cand[better]
         best = np.maximum(best, merit)

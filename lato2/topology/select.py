@@ -103,41 +103,43 @@ def nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
     return np.sqrt(np.maximum(w[:, 0], 0) / c.size / np.maximum(elen2, 1e-30))
 
 
-def score(
-    x: np.ndarray,
-    g: Graph,
-    strong: Graph,
-    rot: Rotation,
-    c: Candidates,
-    base: np.ndarray | None = None,
-) -> Scored:
-    """Wedge fraction (rotation of the ``strong`` graph), mean edge probability, planarity.
+@dataclass(frozen=True)
+class CornerSlots:
+    """CSR slots of each corner's two edges (v -> previous, v -> next), in the full graph and
+    in the strong graph (-1 where that edge is weak): rotation-independent, computed once."""
 
-    ``base`` is the rotation-independent part of the score (``base_score``), passed in so that
-    refinement passes do not recompute it.
-    """
+    a: np.ndarray
+    b: np.ndarray
+    strong_a: np.ndarray
+    strong_b: np.ndarray
+
+
+def corner_slots(g: Graph, strong: Graph, c: Candidates) -> CornerSlots:
     prv, nxt = c.neighbours()
     v = c.verts
     sa, sb = g.slot(v, prv), g.slot(v, nxt)
+    if (sa < 0).any() or (sb < 0).any():
+        raise ValueError("a candidate cycle uses a pair that is not an edge")
     if strong is g:
-        wedge = is_wedge(rot, sa, sb)
-    else:
-        wedge = is_wedge(rot, strong.slot(v, prv), strong.slot(v, nxt))
+        return CornerSlots(sa, sb, sa, sb)
+    return CornerSlots(sa, sb, strong.slot(v, prv), strong.slot(v, nxt))
+
+
+def score(g: Graph, rot: Rotation, c: Candidates, slots: CornerSlots, base: np.ndarray) -> Scored:
+    """4 x wedge fraction (in the strong graph's rotation) + ``base_score``."""
+    wedge = is_wedge(rot, slots.strong_a, slots.strong_b)
     n = len(c)
     fid = np.repeat(np.arange(n), c.size)
     wedge_frac = np.bincount(fid, wedge, n) / np.maximum(c.size, 1)
-    base = base_score(x, g, c) if base is None else base
-    eids = g.slot_edge[np.maximum(sb, 0)]
-    lo, hi = np.minimum(sa, sb), np.maximum(sa, sb)
-    return Scored(c, wedge_frac, wedge_frac * 4.0 + base, eids, lo * (len(g.src) + 1) + hi)
+    lo, hi = np.minimum(slots.a, slots.b), np.maximum(slots.a, slots.b)
+    corner = lo * (len(g.src) + 1) + hi
+    return Scored(c, wedge_frac, wedge_frac * 4.0 + base, g.slot_edge[slots.b], corner)
 
 
 def base_score(x: np.ndarray, g: Graph, c: Candidates) -> np.ndarray:
     """2 x mean edge probability - min(non-planarity, 1): the rotation-free part of a score."""
     _, nxt = c.neighbours()
     eids = g.edge_id(c.verts, nxt)
-    if (eids < 0).any():
-        raise ValueError("a candidate cycle uses a pair that is not an edge")
     n = len(c)
     fid = np.repeat(np.arange(n), c.size)
     mean_p = np.bincount(fid, g.prob[eids], n) / np.maximum(c.size, 1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import json
 import math
+import shutil
 import time
 import warnings
 from collections.abc import Callable, Mapping
@@ -130,6 +131,7 @@ def fit(
     *,
     collate_fn: Callable[[list[Any]], Any] | None = None,
     eval_fn: EvalFn | None = None,
+    restart_on_mismatch: bool = False,
 ) -> TrainResult:
     """Train ``model`` for ``cfg.max_steps`` updates, resuming from ``out_dir`` if it holds a
     checkpoint. Writes ``checkpoints/last/``, ``live/`` and the final ``model.json`` +
@@ -137,9 +139,13 @@ def fit(
 
     ``loss_fn`` must return the loss as a mean over its (per-rank) batch, so that DDP's gradient
     average equals the gradient of the mean over the global batch. ``eval_fn`` runs on rank 0
-    only, with the EMA weights swapped in, in eval mode and without autograd.
+    only, with the EMA weights swapped in, in eval mode and without autograd. A checkpoint
+    left by a run with other weight-relevant settings raises `ResumeMismatchError`, or, with
+    ``restart_on_mismatch``, is deleted and training starts over.
     """
-    run = _Run(model, dataset, loss_fn, cfg, Path(out_dir), collate_fn, eval_fn)
+    run = _Run(
+        model, dataset, loss_fn, cfg, Path(out_dir), collate_fn, eval_fn, restart_on_mismatch
+    )
     try:
         return run.train()
     finally:
@@ -158,8 +164,10 @@ class _Run:
         out: Path,
         collate_fn: Callable[[list[Any]], Any] | None,
         eval_fn: EvalFn | None,
+        restart_on_mismatch: bool,
     ) -> None:
         self.cfg, self.out, self.loss_fn, self.eval_fn = cfg, out, loss_fn, eval_fn
+        self.restart_on_mismatch = restart_on_mismatch
         self.ckpt_dir = out / "checkpoints" / "last"
         self.info = info = D.init_distributed(cfg.device)
         self.model = model = unwrap(model).to(info.device)
@@ -217,6 +225,15 @@ class _Run:
         """Load the checkpoint if there is one and return its step; else seed fresh streams."""
         cfg, info = self.cfg, self.info
         state = read_state(self.ckpt_dir)
+        if state is not None and self.restart_on_mismatch:
+            try:
+                _check_resume(state, cfg, self.model, self.ckpt_dir)
+            except ResumeMismatchError as exc:
+                warnings.warn(f"{exc}; starting over", stacklevel=3)
+                D.barrier(info)  # every rank has read the state before rank 0 deletes it
+                if info.is_main:
+                    shutil.rmtree(self.ckpt_dir)
+                state = None
         if state is None:
             seed_all(cfg.seed, "train", info.rank)
             return None

@@ -1,0 +1,106 @@
+"""Face recovery bench: per-mesh F1 table on ground-truth edges, and speed on a ~100K-edge graph
+against a release-style networkx clique + chordless-cycle search measured in the same run.
+
+    python bench/bench_faces.py [--table] [--sides 12] [--folder DIR ...]
+
+Last line: ``speedup_vs_networkx: X.XX``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lato2.mesh.polymesh import PolyMesh
+from lato2.topology import recover_faces
+from lato2.topology.evaluate import face_scores
+from lato2.topology.reference import load_reference, mesh_files, reference_polygons
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def networkx_faces(edges: np.ndarray) -> list[list[int]]:
+    """The straightforward reference: every 3-clique a triangle, every chordless 4-cycle a quad."""
+    import networkx as nx
+
+    g = nx.Graph()
+    g.add_edges_from(edges.tolist())
+    faces = []
+    for c in nx.enumerate_all_cliques(g):  # yields cliques by increasing size
+        if len(c) > 3:
+            break
+        if len(c) == 3:
+            faces.append(c)
+    faces += [c for c in nx.chordless_cycles(g, length_bound=4) if len(c) == 4]
+    return faces
+
+
+def big_graph() -> tuple[np.ndarray, np.ndarray]:
+    """Ground-truth edges of the largest shared mesh after one midpoint subdivision (~100K)."""
+    import trimesh
+
+    m = load_reference(ROOT.parent / "shared/meshes/oded_demosthenes_low_res.obj")
+    v, f = trimesh.remesh.subdivide(m.vertices, m.face_index.reshape(-1, 3))
+    return v, PolyMesh.from_triangles(v, f).edges()
+
+
+def table(folders: list[Path], sides: int) -> None:
+    for folder in folders:
+        rows = []
+        print(f"\n{folder}  (max_face_sides={sides})")
+        print(
+            f"{'mesh':44s} {'faces':>6s} {'F1':>7s} {'P':>7s} {'R':>7s} {'tri':>7s} {'quad':>7s} {'ngon':>7s}"
+        )
+        for path in mesh_files(folder):
+            m = load_reference(path)
+            gt = reference_polygons(m)
+            s = face_scores(recover_faces(m.vertices, m.edges(), max_face_sides=sides), gt)
+            cls = {k: s[k].f1 if s[k].num_gt else float("nan") for k in ("tri", "quad", "ngon")}
+            rows.append([s["all"].f1, cls["tri"], cls["quad"], cls["ngon"]])
+            print(
+                f"{path.name[:44]:44s} {len(gt):6d} {s['all'].f1:7.4f} {s['all'].precision:7.4f} "
+                f"{s['all'].recall:7.4f} {cls['tri']:7.4f} {cls['quad']:7.4f} {cls['ngon']:7.4f}"
+            )
+        if rows:
+            r = np.array(rows)
+            print(
+                f"mean over {len(r)} meshes: F1 {r[:, 0].mean():.4f} (min {r[:, 0].min():.4f}); "
+                f"tri {np.nanmean(r[:, 1]):.4f} quad {np.nanmean(r[:, 2]):.4f} "
+                f"ngon {np.nanmean(r[:, 3]):.4f} (class means over meshes that have the class)"
+            )
+
+
+def speed() -> float:
+    v, e = big_graph()
+    recover_faces(v, e)  # warm-up
+    t = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        ours = recover_faces(v, e)
+        t.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    ref = networkx_faces(e)
+    t_nx = time.perf_counter() - t0
+    ours_t = min(t)
+    print(f"\ngraph: {len(v)} vertices, {len(e)} edges")
+    print(f"recover_faces: {ours_t:.3f} s (best of 3), {len(ours)} faces")
+    print(f"networkx cliques + chordless cycles: {t_nx:.3f} s, {len(ref)} faces")
+    return t_nx / ours_t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--table", action="store_true", help="print the per-mesh F1 table")
+    ap.add_argument("--sides", type=int, default=12)
+    ap.add_argument("--folder", type=Path, action="append")
+    args = ap.parse_args()
+    if args.table:
+        table(args.folder or [ROOT / "data/raw", ROOT.parent / "shared/meshes"], args.sides)
+    print(f"speedup_vs_networkx: {speed():.2f}")
+
+
+if __name__ == "__main__":
+    main()

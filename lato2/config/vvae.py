@@ -1,0 +1,113 @@
+"""V-VAE sizes, loss weights, ablation switches and its training knobs (paper §3.1).
+
+Defaults are a small CPU model that trains in minutes at the default 128^3 / 16^3 grids;
+`VVAEConfig.paper` gives the paper-scale sizes (about 320M trainable parameters).
+Per-level channel widths double per ×2 step: ``min(base * 2**k, max)`` at ``k`` steps below
+the fine grid, so one config fits any (fine_res, latent_res) pair.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from lato2.config.base import Section
+from lato2.config.train import TrainConfig
+
+_VVAE_TRAIN = TrainConfig(
+    lr=2e-3,
+    batch_size=4,
+    max_steps=600,
+    warmup_steps=20,
+    min_lr_ratio=0.05,
+    checkpoint_every=100,
+    log_every=10,
+)
+
+
+class VVAEConfig(Section):
+    # encoder: PointNet -> scatter-mean into the fine grid -> strided residual blocks
+    point_width: int = Field(32, ge=4)  # PointNet hidden width
+    enc_base_channels: int = Field(32, ge=4)  # channels at the fine grid
+    enc_max_channels: int = Field(128, ge=4)
+    enc_blocks: int = Field(1, ge=0)  # residual blocks per level, after each downsample
+    # transformers at the latent grid (paper: width 512, 8 heads)
+    width: int = Field(128, ge=8)
+    heads: int = Field(4, ge=1)
+    enc_depth: int = Field(2, ge=0)  # encoder sparse-transformer blocks
+    dec_depth: int = Field(2, ge=0)  # decoder latent-transformer blocks
+    mlp_ratio: float = Field(4.0, gt=0)
+    attention: Literal["full", "window"] = "full"
+    window: int = Field(8, ge=1)  # window edge in latent voxels (attention="window")
+    latent_channels: int = Field(32, ge=1)  # paper: 32
+    # latent voxels: "store" = the store's coarse_coords (cells holding a point or a vertex;
+    # a vertex exactly on a cell face can sit in a cell no point reaches), "points" = only
+    # the cells the sampled points reach
+    latent_support: Literal["store", "points"] = "store"
+    # decoder: per level subdivide -> conv -> prune head -> cross-attention to the latent
+    dec_base_channels: int = Field(32, ge=4)  # channels at the fine grid
+    dec_max_channels: int = Field(128, ge=4)
+    dec_blocks: int = Field(1, ge=0)  # residual conv blocks per level
+    cross_heads: int = Field(4, ge=1)
+    prune_threshold: float = Field(0.5, gt=0, lt=1)
+    # ablations (paper Table 4)
+    offset_head: bool = True  # False: vertices at fine voxel centres
+    vdf_downsample: bool = True  # False: pool points straight into the latent grid
+    # loss weights
+    focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
+    focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
+    offset_weight: float = Field(1.0, ge=0)
+    kl_weight: float = Field(1e-6, ge=0)
+    # sparse backend (lato2.sparse): the pure-torch one runs everywhere
+    backend: Literal["torch", "spconv"] = "torch"
+    # stage
+    plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the Figure 6a style PNG
+    train: TrainConfig = _VVAE_TRAIN
+
+    @model_validator(mode="after")
+    def _shapes(self) -> VVAEConfig:
+        if self.width % self.heads:
+            raise ValueError("width must be divisible by heads")
+        if self.enc_base_channels > self.enc_max_channels:
+            raise ValueError("enc_base_channels must be <= enc_max_channels")
+        if self.dec_base_channels > self.dec_max_channels:
+            raise ValueError("dec_base_channels must be <= dec_max_channels")
+        if any(w < 0 for w in self.focal_level_weights):
+            raise ValueError("focal_level_weights must be >= 0")
+        return self
+
+    def enc_channels(self, steps_below_fine: int) -> int:
+        return min(self.enc_base_channels * 2**steps_below_fine, self.enc_max_channels)
+
+    def dec_channels(self, steps_below_fine: int) -> int:
+        return min(self.dec_base_channels * 2**steps_below_fine, self.dec_max_channels)
+
+    @classmethod
+    def paper(cls, **overrides: object) -> VVAEConfig:
+        """Paper scale (1024^3 -> 64^3, width 512, 8 heads, 32 latent channels).
+
+        Depths and per-level channels are not in the paper; these values give about the
+        paper's 320M trainable parameters (checked by tests/test_vvae_paper.py)."""
+        sizes: dict[str, object] = dict(PAPER_SIZES)
+        sizes.update(overrides)
+        return cls(**sizes)
+
+
+PAPER_SIZES: dict[str, object] = dict(
+    point_width=128,
+    enc_base_channels=64,
+    enc_max_channels=512,
+    enc_blocks=2,
+    width=512,
+    heads=8,
+    enc_depth=12,
+    dec_depth=12,
+    attention="window",
+    window=8,
+    latent_channels=32,
+    dec_base_channels=64,
+    dec_max_channels=512,
+    dec_blocks=2,
+    cross_heads=8,
+)

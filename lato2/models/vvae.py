@@ -1,0 +1,254 @@
+"""Vertex VAE (paper §3.1): VDF points -> sparse latent -> vertex voxels + sub-voxel offsets.
+
+Encoder: PointNet with local pooling into the fine grid, strided residual blocks down to the
+latent grid, a sparse transformer, a diagonal Gaussian per latent voxel. Decoder: a latent
+transformer and a prune head, then per level subdivide x8 -> convs -> prune head -> keep ->
+cross-attention to the latent; at the fine grid an offset head (tanh, half-voxel units).
+Training passes `VertexTargets` (teacher forcing: exactly the true children survive);
+inference keeps sigmoid >= threshold and at least the best child of every parent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from lato2.config.vvae import VVAEConfig
+from lato2.grid import from_offset
+from lato2.models.io import register_model
+from lato2.models.vvae_blocks import (
+    CrossBlock,
+    DownBlock,
+    Head,
+    PointEncoder,
+    PosEmbed,
+    ResBlock,
+    transformer,
+)
+from lato2.models.vvae_targets import VertexTargets
+from lato2.sparse import SparseSubdivide, SparseTensor
+from lato2.sparse.tensor import voxel_keys
+
+
+@dataclass
+class Posterior:
+    """Diagonal Gaussian per latent voxel: ``mu`` (SparseTensor) and ``logvar`` [N,C]."""
+
+    mu: SparseTensor
+    logvar: Tensor
+
+    def sample(self) -> SparseTensor:
+        eps = torch.randn_like(self.logvar)
+        return self.mu.replace(self.mu.feats + eps * torch.exp(0.5 * self.logvar))
+
+
+@dataclass
+class Level:
+    """One decoder level: candidate voxels, their prune logits, labels (with targets) and
+    which of them survived."""
+
+    res: int
+    coords: Tensor
+    logits: Tensor
+    labels: Tensor | None
+    keep: Tensor
+
+
+@dataclass
+class Decoded:
+    levels: list[Level]
+    coords: Tensor  # [M,4] surviving fine voxels (batch, x, y, z)
+    offsets: Tensor  # [M,3] sub-voxel offsets in half-voxel units (zeros without the head)
+    batch_size: int
+
+
+@dataclass
+class VVAEOutput:
+    posterior: Posterior
+    decoded: Decoded
+
+
+class UpLevel(nn.Module):
+    """res -> 2 res: subdivide, position, convs, prune head; then (after pruning, by the
+    caller) cross-attention to the latent."""
+
+    def __init__(self, c_in: int, c_out: int, blocks: int, ctx: int, heads: int, be: str) -> None:
+        super().__init__()
+        self.subdivide = SparseSubdivide(c_in, c_out)
+        self.pos = PosEmbed(c_out)
+        self.blocks = nn.Sequential(*(ResBlock(c_out, be) for _ in range(blocks)))
+        self.head = Head(c_out, 1)
+        self.cross = CrossBlock(c_out, ctx, math.gcd(c_out, heads))
+
+    def forward(self, x: SparseTensor) -> tuple[SparseTensor, Tensor]:
+        x = self.blocks(self.pos(self.subdivide(x)))
+        return x, self.head(x).squeeze(1)
+
+
+@register_model
+class VVAE(nn.Module):
+    def __init__(
+        self, config: VVAEConfig | None = None, fine_res: int = 128, latent_res: int = 16
+    ) -> None:
+        super().__init__()
+        c = self.config = config if config is not None else VVAEConfig()
+        steps = int(round(math.log2(fine_res / latent_res))) if latent_res > 0 else -1
+        if steps < 0 or latent_res * 2**steps != fine_res:
+            raise ValueError(f"fine_res {fine_res} must be latent_res {latent_res} times 2^k")
+        self.fine_res, self.latent_res, self.steps = fine_res, latent_res, steps
+        if c.focal_level_weights and len(c.focal_level_weights) != steps + 1:
+            raise ValueError(
+                f"focal_level_weights needs {steps + 1} entries (latent + {steps} levels), "
+                f"got {len(c.focal_level_weights)}"
+            )
+        window = c.window if c.attention == "window" else None
+        down = c.vdf_downsample and steps > 0
+        self.pool_res = fine_res if down else latent_res
+        enc_top = c.enc_channels(steps)
+        self.point_net = PointEncoder(c.point_width, c.enc_channels(0) if down else enc_top)
+        self.downs = nn.Sequential(
+            *(
+                DownBlock(c.enc_channels(k - 1), c.enc_channels(k), c.enc_blocks, c.backend)
+                for k in range(1, steps + 1)
+                if down
+            )
+        )
+        self.to_width = nn.Linear(enc_top, c.width)
+        self.no_points = nn.Parameter(torch.zeros(c.width))  # support cells without points
+        self.enc_pos = PosEmbed(c.width)
+        self.encoder = transformer(c.enc_depth, c.width, c.heads, c.mlp_ratio, window)
+        self.enc_norm = nn.LayerNorm(c.width)
+        self.to_latent = nn.Linear(c.width, 2 * c.latent_channels)
+
+        self.from_latent = nn.Linear(c.latent_channels, c.width)
+        self.dec_pos = PosEmbed(c.width)
+        self.decoder = transformer(c.dec_depth, c.width, c.heads, c.mlp_ratio, window)
+        self.dec_norm = nn.LayerNorm(c.width)
+        self.latent_head = Head(c.width, 1)
+        self.to_levels = nn.Linear(c.width, c.dec_channels(steps))
+        self.ups = nn.ModuleList(
+            UpLevel(
+                c.dec_channels(k + 1),
+                c.dec_channels(k),
+                c.dec_blocks,
+                c.width,
+                c.cross_heads,
+                c.backend,
+            )
+            for k in reversed(range(steps))
+        )
+        self.offset_head = Head(c.dec_channels(0), 3) if c.offset_head else None
+
+    # ------------------------------------------------------------------ encoder
+    def encode(
+        self,
+        points: Tensor,
+        normals: Tensor,
+        vdf: Tensor,
+        points_batch: Tensor,
+        batch_size: int,
+        support: Tensor | None = None,
+    ) -> Posterior:
+        """Posterior on the latent voxels. ``support`` [M,4] (the store's coarse_coords with
+        their batch index) is required when ``latent_support == "store"``."""
+        x = self.point_net(points, normals, vdf, points_batch, self.pool_res, batch_size)
+        x = self.downs(x)
+        x = x.replace(self.to_width(x.feats))
+        if self.config.latent_support == "store":
+            if support is None:
+                raise ValueError("latent_support='store' needs the support (coarse_coords)")
+            x = self._on_support(x, support)
+        h = self.encoder(self.enc_pos(x))
+        mu, logvar = self.to_latent(self.enc_norm(h.feats)).chunk(2, dim=1)
+        return Posterior(h.replace(mu), logvar)
+
+    def _on_support(self, x: SparseTensor, support: Tensor) -> SparseTensor:
+        """Re-seat ``x`` on the ``support`` voxels; cells without points get ``no_points``."""
+        keys, order = torch.sort(voxel_keys(support, self.latent_res))
+        if keys.numel() > 1 and bool((keys[1:] == keys[:-1]).any()):
+            raise ValueError("latent support has duplicate voxels")
+        q = voxel_keys(x.coords, self.latent_res)
+        pos = torch.searchsorted(keys, q).clamp_(max=max(keys.numel() - 1, 0))
+        if keys.numel() == 0 or not bool((keys[pos] == q).all()):
+            raise ValueError("points fall in latent voxels outside the support (coarse_coords)")
+        feats = self.no_points.expand(keys.numel(), -1).index_put((pos,), x.feats)
+        coords = support[order].to(x.coords.dtype)
+        return SparseTensor(coords, feats, self.latent_res, x.batch_size)
+
+    # ------------------------------------------------------------------ decoder
+    def decode(self, z: SparseTensor, targets: VertexTargets | None = None) -> Decoded:
+        """Vertex voxels of latent ``z``; with ``targets``, teacher forcing."""
+        h = self.decoder(self.dec_pos(z.replace(self.from_latent(z.feats))))
+        ctx = h.replace(self.dec_norm(h.feats))
+        logits = self.latent_head(ctx).squeeze(1)
+        levels = [self._level(ctx, logits, targets, per_parent=False)]
+        x = ctx.replace(self.to_levels(ctx.feats)).prune(levels[-1].keep)
+        for up in self.ups:
+            x, logits = up(x)
+            levels.append(self._level(x, logits, targets, per_parent=True))
+            x = up.cross(x.prune(levels[-1].keep), ctx)
+        if self.offset_head is None:
+            offsets = x.feats.new_zeros(x.num_voxels, 3)
+        else:
+            offsets = torch.tanh(self.offset_head(x))
+        return Decoded(levels, x.coords, offsets, z.batch_size)
+
+    def _level(
+        self, x: SparseTensor, logits: Tensor, targets: VertexTargets | None, per_parent: bool
+    ) -> Level:
+        labels = targets.labels(x.coords, x.res) if targets is not None else None
+        if labels is not None:
+            keep = labels
+        else:
+            keep = torch.sigmoid(logits) >= self.config.prune_threshold
+            keep = _force_best(keep, logits, x, per_parent)
+        return Level(x.res, x.coords, logits, labels, keep)
+
+    # ------------------------------------------------------------------ both
+    def forward(
+        self,
+        points: Tensor,
+        normals: Tensor,
+        vdf: Tensor,
+        points_batch: Tensor,
+        batch_size: int,
+        support: Tensor | None = None,
+        targets: VertexTargets | None = None,
+    ) -> VVAEOutput:
+        """Encode, sample (the mean in eval mode), decode."""
+        post = self.encode(points, normals, vdf, points_batch, batch_size, support)
+        z = post.sample() if self.training else post.mu
+        return VVAEOutput(post, self.decode(z, targets))
+
+
+def _force_best(keep: Tensor, logits: Tensor, x: SparseTensor, per_parent: bool) -> Tensor:
+    """At least one survivor per parent (children come in parent-major groups of 8), or per
+    sample at the latent level, so decoding never loses a whole region or mesh."""
+    keep = keep.clone()
+    if per_parent:
+        groups = keep.view(-1, 8)
+        best = logits.view(-1, 8).argmax(dim=1)
+        groups[torch.arange(groups.shape[0], device=keep.device), best] = True
+        return keep
+    layout = x.layout.tolist()
+    for b in range(x.batch_size):
+        lo, hi = layout[b], layout[b + 1]
+        if hi > lo and not bool(keep[lo:hi].any()):
+            keep[lo + int(logits[lo:hi].argmax())] = True
+    return keep
+
+
+def decoded_vertices(decoded: Decoded, fine_res: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per sample: fine cells int64 [n,3] and vertex positions [n,3] (centre + offset)."""
+    coords = decoded.coords.detach().cpu().numpy().astype(np.int64)
+    offsets = decoded.offsets.detach().float().cpu().numpy()
+    out = []
+    for b in range(decoded.batch_size):
+        m = coords[:, 0] == b
+        cells = coords[m, 1:]
+        out.append((cells, from_offset(cells, offsets[m], fine_res)))
+    return out

@@ -1,0 +1,159 @@
+"""Building blocks of the V-VAE on `lato2.sparse` tensors.
+
+Each block maps a SparseTensor to one on the same voxels (or, for `DownBlock`, their parents).
+Residual branches end in a zero-initialised layer, so a fresh block is the identity and deep
+stacks start stable.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+from lato2.grid import to_offset_tensor, voxelize_tensor
+from lato2.models.layers import MLP, FourierEmbed
+from lato2.sparse import (
+    SparseCrossAttention,
+    SparseDownConv3d,
+    SparseSelfAttention,
+    SparseTensor,
+    SubMConv3d,
+    scatter_pool,
+)
+from lato2.sparse.pool import segment_reduce
+
+POINT_FEATURES = 15  # sub-voxel offset (3) + normal (3) + VDF (9)
+
+
+def _zero_(layer: nn.Module) -> nn.Module:
+    for p in layer.parameters():
+        nn.init.zeros_(p)
+    return layer
+
+
+class PosEmbed(nn.Module):
+    """Fourier features of the voxel centres (in [-1,1]) added to the features: attention
+    itself is blind to where a voxel is."""
+
+    def __init__(self, dim: int, freqs: int = 6) -> None:
+        super().__init__()
+        self.embed = FourierEmbed(6 * freqs, dim, max_log2=freqs - 1)
+
+    def forward(self, x: SparseTensor) -> SparseTensor:
+        unit = (x.coords[:, 1:].to(x.dtype) + 0.5) * (2.0 / x.res) - 1.0
+        return x.replace(x.feats + self.embed(unit))
+
+
+class PointEncoder(nn.Module):
+    """PointNet with local pooling: per-point MLP, max-pool per voxel, concatenate the pooled
+    feature back to its points, second MLP, then scatter-mean into the voxels.
+
+    Points see their offset to their voxel centre (not the absolute position), so the
+    features are translation-equivariant at the voxel level."""
+
+    def __init__(self, width: int, out_channels: int) -> None:
+        super().__init__()
+        self.mlp1 = MLP(POINT_FEATURES, width, width)
+        self.mlp2 = MLP(2 * width, width, out_channels)
+
+    def forward(
+        self,
+        points: Tensor,
+        normals: Tensor,
+        vdf: Tensor,
+        batch: Tensor,
+        res: int,
+        batch_size: int,
+    ) -> SparseTensor:
+        ijk = voxelize_tensor(points, res)
+        h = self.mlp1(torch.cat([to_offset_tensor(points, ijk, res), normals, vdf], dim=1))
+        pooled, p2v = scatter_pool(batch, ijk, h, res, batch_size, reduce="max")
+        h = self.mlp2(torch.cat([h, pooled.feats[p2v]], dim=1))
+        return pooled.replace(segment_reduce(h, p2v, pooled.num_voxels, "mean"))
+
+
+class ResBlock(nn.Module):
+    """Pre-norm residual block of two submanifold 3^3 convs."""
+
+    def __init__(self, channels: int, backend: str = "torch") -> None:
+        super().__init__()
+        self.norm1 = nn.LayerNorm(channels)
+        self.conv1 = SubMConv3d(channels, channels, backend=backend)
+        self.norm2 = nn.LayerNorm(channels)
+        self.conv2 = _zero_(SubMConv3d(channels, channels, backend=backend))
+        self.act = nn.SiLU()
+
+    def forward(self, x: SparseTensor) -> SparseTensor:
+        h = self.conv1(x.replace(self.act(self.norm1(x.feats))))
+        h = self.conv2(h.replace(self.act(self.norm2(h.feats))))
+        return x.replace(x.feats + h.feats)
+
+
+class DownBlock(nn.Module):
+    """Strided x2 conv to the parent voxels, then ``blocks`` residual blocks."""
+
+    def __init__(self, c_in: int, c_out: int, blocks: int, backend: str = "torch") -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(c_in)
+        self.down = SparseDownConv3d(c_in, c_out, backend=backend)
+        self.blocks = nn.Sequential(*(ResBlock(c_out, backend) for _ in range(blocks)))
+
+    def forward(self, x: SparseTensor) -> SparseTensor:
+        return self.blocks(self.down(x.replace(nn.functional.silu(self.norm(x.feats)))))
+
+
+class TransformerBlock(nn.Module):
+    """Pre-norm self-attention + MLP over the voxels of each sample (or each window)."""
+
+    def __init__(
+        self, dim: int, heads: int, mlp_ratio: float, window: int | None, shift: int = 0
+    ) -> None:
+        super().__init__()
+        self.norm1 = nn.LayerNorm(dim)
+        self.attn = SparseSelfAttention(dim, heads, window=window, shift=shift)
+        self.norm2 = nn.LayerNorm(dim)
+        self.mlp = MLP(dim, int(dim * mlp_ratio))
+
+    def forward(self, x: SparseTensor) -> SparseTensor:
+        x = x.replace(x.feats + self.attn(x.replace(self.norm1(x.feats))).feats)
+        return x.replace(x.feats + self.mlp(self.norm2(x.feats)))
+
+
+def transformer(
+    n: int, dim: int, heads: int, mlp_ratio: float, window: int | None
+) -> nn.Sequential:
+    """``n`` blocks; windowed ones alternate unshifted / half-shifted windows (Swin style) so
+    information crosses window borders."""
+    return nn.Sequential(
+        *(
+            TransformerBlock(
+                dim, heads, mlp_ratio, window, (window // 2) * (k % 2) if window else 0
+            )
+            for k in range(n)
+        )
+    )
+
+
+class CrossBlock(nn.Module):
+    """Pre-norm cross-attention from the surviving voxels to their sample's latent tokens."""
+
+    def __init__(self, dim: int, context_dim: int, heads: int) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(dim)
+        self.attn = SparseCrossAttention(dim, heads, context_dim=context_dim)
+        _zero_(self.attn.proj)
+
+    def forward(self, x: SparseTensor, context: SparseTensor) -> SparseTensor:
+        return x.replace(x.feats + self.attn(x.replace(self.norm(x.feats)), context).feats)
+
+
+class Head(nn.Module):
+    """Norm, activation, linear: prune logits (1 channel) or offsets (3, then tanh)."""
+
+    def __init__(self, dim: int, out: int) -> None:
+        super().__init__()
+        self.norm = nn.LayerNorm(dim)
+        self.mlp = MLP(dim, dim, out)
+
+    def forward(self, x: SparseTensor) -> Tensor:
+        return self.mlp(self.norm(x.feats))
