@@ -114,9 +114,10 @@ def test_row_permutation_equivariance() -> None:
     torch.testing.assert_close(a.feats, b.feats, rtol=1e-5, atol=1e-6)
 
 
-def test_same_bits_with_one_or_two_threads() -> None:
+@pytest.mark.parametrize("algo", ALGOS)
+def test_same_bits_with_one_or_two_threads(algo: str) -> None:
     x = random_sparse([2000, 1500], res=16, channels=32, seed=6)
-    conv, down = SubMConv3d(32, 32), SparseDownConv3d(32, 32)
+    conv, down = SubMConv3d(32, 32, algo=algo), SparseDownConv3d(32, 32)
     old = torch.get_num_threads()
     results = []
     try:

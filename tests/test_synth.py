@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from lato2.config import ParamsError, parse_params
 from lato2.config.synth import SynthConfig
-from lato2.mesh.ingest import MANIFEST_COLUMNS, read_manifest
+from lato2.mesh.manifest import MANIFEST_COLUMNS, read_manifest
 from lato2.mesh.obj import load_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.synth import checks, deform, primitives

@@ -13,8 +13,6 @@ trimesh becomes a ``worker_crash`` / ``timeout`` row instead of killing the stag
 
 from __future__ import annotations
 
-import csv
-import io
 import multiprocessing as mp
 import re
 import signal
@@ -31,29 +29,20 @@ from tqdm import tqdm
 from lato2.config.ingest import IngestConfig
 from lato2.mesh.clean import CleanupError, clean_mesh
 from lato2.mesh.io import load_mesh
+from lato2.mesh.manifest import (
+    MANIFEST,
+    MANIFEST_COLUMNS,
+    MESHES,
+    SUMMARY,
+    read_manifest,
+)
+from lato2.mesh.manifest import format_manifest as _format_rows
 from lato2.mesh.normalize import DegenerateMeshError, normalize
 from lato2.mesh.obj import MeshFormatError, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.utils.atomic import write_json, write_text
 from lato2.utils.seeding import stable_hash
 
-MANIFEST_COLUMNS = (
-    "id",
-    "source",
-    "status",
-    "num_vertices",
-    "num_faces",
-    "num_tri",
-    "num_quad",
-    "num_ngon",
-    "num_components",
-    "watertight",
-    "split_polygons",
-    "file_bytes",
-)
-MANIFEST = "manifest.csv"
-SUMMARY = "summary.json"
-MESHES = "meshes"
 _MAX_ID = 160
 _MAX_STATUS = 160
 
@@ -285,19 +274,7 @@ def run_isolated(
 
 # ------------------------------------------------------------------------------ manifest
 def format_manifest(rows: Sequence[Row]) -> str:
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=MANIFEST_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(sorted(rows, key=lambda r: r["source"]))
-    return buf.getvalue()
-
-
-def read_manifest(path: Path) -> list[Row]:
-    with open(path, newline="", encoding="utf-8") as f:
-        reader = csv.DictReader(f)
-        if tuple(reader.fieldnames or ()) != MANIFEST_COLUMNS:
-            raise IngestError(f"{path}: unexpected columns {reader.fieldnames}")
-        return list(reader)
+    return _format_rows(sorted(rows, key=lambda r: r["source"]))
 
 
 def shard_manifest_name(index: int, count: int) -> str:

@@ -1,6 +1,6 @@
 """The synth stage: ``count`` procedural meshes written in the same layout as ``ingest``.
 
-``OUT/meshes/<id>.obj``, ``OUT/manifest.csv`` (``lato2.mesh.ingest.MANIFEST_COLUMNS``, so
+``OUT/meshes/<id>.obj``, ``OUT/manifest.csv`` (``lato2.mesh.manifest.MANIFEST_COLUMNS``, so
 ``read_manifest`` accepts it), ``OUT/summary.json`` and a
 wireframe ``OUT/preview.png``. Mesh i depends on (seed, i) only, so the output is
 byte-identical for any worker count.
@@ -8,13 +8,11 @@ byte-identical for any worker count.
 
 from __future__ import annotations
 
-import csv
-import io
 from functools import partial
 from pathlib import Path
 
 from lato2.config.synth import SynthConfig
-from lato2.mesh.ingest import MANIFEST_COLUMNS
+from lato2.mesh.manifest import format_manifest
 from lato2.mesh.obj import format_obj, load_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.synth.checks import problem
@@ -75,15 +73,6 @@ def _write_one(index: int, seed: int, cfg: SynthConfig, mesh_dir: Path) -> dict[
     data = format_obj(mesh).encode("utf-8")
     write_bytes(mesh_dir / f"{mid}.obj", data)
     return manifest_row(mid, recipe, mesh, len(data))
-
-
-def format_manifest(rows: list[dict[str, object]]) -> str:
-    """In id order (ingest sorts by source path; a recipe is not a useful sort key)."""
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=MANIFEST_COLUMNS, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    return buf.getvalue()
 
 
 def synth_folder(out: str | Path, cfg: SynthConfig, seed: int) -> dict[str, object]:
