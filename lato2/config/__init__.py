@@ -9,6 +9,7 @@ import yaml
 from pydantic import Field, ValidationError, model_validator
 
 from lato2.config.base import Section
+from lato2.config.data import DataConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
 from lato2.config.metrics import MetricsConfig
@@ -16,6 +17,7 @@ from lato2.config.sample import SampleConfig
 from lato2.config.split import SplitConfig
 from lato2.config.synth import SynthConfig
 from lato2.config.topo import TopoConfig
+from lato2.config.vvae import VVAEConfig
 
 
 class ParamsError(ValueError):
@@ -31,6 +33,8 @@ class Params(Section):
     split: SplitConfig = SplitConfig()
     metrics: MetricsConfig = MetricsConfig()
     topo: TopoConfig = TopoConfig()
+    data: DataConfig = DataConfig()
+    vvae: VVAEConfig = VVAEConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:

@@ -90,7 +90,9 @@ class PolyMesh:
             return np.zeros((0, 2), np.int64)
         e = np.sort(he, axis=1)
         e = e[e[:, 0] != e[:, 1]]
-        return np.unique(e, axis=0)
+        nv = max(self.num_vertices, 1)
+        keys = np.unique(e[:, 0] * nv + e[:, 1])  # 1-D unique on int64 keys: fast, same order
+        return np.stack([keys // nv, keys % nv], axis=1)
 
     def triangulate(self) -> tuple[np.ndarray, np.ndarray]:
         """Fan triangulation: (triangles [T,3] int64, polygon id per triangle [T] int64)."""

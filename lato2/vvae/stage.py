@@ -1,0 +1,86 @@
+"""Stage logic of `lato2 train-vvae` and `lato2 eval-vvae` (the commands only parse options).
+
+``train_vvae`` writes into ``out``: ``model.json`` + ``model.safetensors`` (final weights, EMA
+when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss curves),
+``metrics.json`` (val split, `METRIC_KEYS` + ``num_meshes``) and ``val_vertices.png``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+import torch.distributed as dist
+from torch import nn
+
+from lato2.config import Params
+from lato2.data.dataset import collate
+from lato2.data.store import SampleStore, open_store
+from lato2.models.io import load_model
+from lato2.models.vvae import VVAE
+from lato2.models.vvae_loss import vvae_loss
+from lato2.train import fit
+from lato2.utils.atomic import write_bytes, write_json
+from lato2.vvae.batch import check_grid, model_inputs, train_dataset
+from lato2.vvae.evaluate import evaluate_meshes, mean_scores
+from lato2.vvae.plot import reconstruction_png
+
+METRICS_FILE = "metrics.json"
+PLOT_FILE = "val_vertices.png"
+
+
+def _val_indices(store: SampleStore) -> list[int]:
+    idx = store.indices("val").tolist()
+    if not idx:
+        raise ValueError(f"{store.path} has no val meshes to report metrics on")
+    return idx
+
+
+def train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
+    """Train (or resume) the V-VAE on the train split; returns the val metrics."""
+    store, out, cfg = open_store(store_path), Path(out), params.vvae
+    fine, latent = params.grid.fine_res, params.grid.latent_res
+    check_grid(store, fine, latent)
+    val = _val_indices(store)
+    model = VVAE(cfg, fine, latent)
+
+    def loss_fn(net: nn.Module, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
+        kwargs, targets = model_inputs(batch, fine)
+        return vvae_loss(net(**kwargs, targets=targets), targets, cfg)
+
+    def eval_fn(net: nn.Module) -> dict[str, float]:
+        return {k: v for k, v in mean_scores(evaluate_meshes(net, store, val)).items()}
+
+    result = fit(
+        model,
+        train_dataset(store, params.data.use_synthetic),
+        loss_fn,
+        cfg.train,
+        out,
+        collate_fn=collate,
+        eval_fn=eval_fn if cfg.train.eval_every else None,
+    )
+    if dist.is_initialized() and dist.get_rank() != 0:
+        return {}
+    results = evaluate_meshes(result.model, store, val)
+    metrics = mean_scores(results)
+    write_json(out / METRICS_FILE, metrics)
+    write_bytes(out / PLOT_FILE, reconstruction_png(results[: cfg.plot_meshes], fine))
+    return metrics
+
+
+def eval_vvae(checkpoint: str | Path, store_path: str | Path, out: str | Path) -> dict[str, Any]:
+    """Encode + decode every mesh of any store; write the mean scores to ``out`` (JSON).
+
+    ``checkpoint`` is a directory holding ``model.json`` + ``model.safetensors`` (or the
+    path of either file)."""
+    ckpt = Path(checkpoint)
+    directory, name = (ckpt, "model") if ckpt.is_dir() else (ckpt.parent, ckpt.stem)
+    model = load_model(directory, name)
+    if not isinstance(model, VVAE):
+        raise ValueError(f"{ckpt} holds a {type(model).__name__}, not a VVAE")
+    store = open_store(store_path)
+    metrics = mean_scores(evaluate_meshes(model, store, list(range(len(store)))))
+    write_json(out, metrics)
+    return metrics

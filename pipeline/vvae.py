@@ -1,0 +1,59 @@
+"""`lato2 train-vvae` and `lato2 eval-vvae` (logic in lato2.vvae.stage)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from lato2.models.io import ModelIOError
+from lato2.vvae import eval_vvae, train_vvae
+from pipeline.common import ParamsOpt, params_or_exit
+
+StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
+
+
+def _fail(stage: str, exc: Exception) -> typer.Exit:
+    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
+    return typer.Exit(1)
+
+
+def _echo(stage: str, metrics: dict, out: Path) -> None:
+    typer.echo(
+        f"{stage}: {metrics['num_meshes']} meshes, vertex F1 {metrics['vertex_f1']:.4f}, "
+        f"CD-L1 {metrics['cd_l1']:.6f} (no offset {metrics['cd_l1_no_offset']:.6f}) -> {out}"
+    )
+
+
+def train(
+    store: StoreOpt = Path("build/samples"),
+    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/vvae"),
+    params: ParamsOpt = Path("params.yaml"),
+) -> None:
+    """Train the V-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
+    p = params_or_exit(params)
+    try:
+        metrics = train_vvae(store, out, p)
+    except (ValueError, FileNotFoundError) as exc:
+        raise _fail("train-vvae", exc) from None
+    if metrics:
+        _echo("train-vvae", metrics, out)
+
+
+def evaluate(
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="dir with model.json")],
+    store: StoreOpt,
+    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+) -> None:
+    """Encode and decode every mesh of STORE; mean vertex scores to OUT."""
+    try:
+        metrics = eval_vvae(checkpoint, store, out)
+    except (ValueError, FileNotFoundError, ModelIOError) as exc:
+        raise _fail("eval-vvae", exc) from None
+    _echo("eval-vvae", metrics, out)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train-vvae")(train)
+    app.command("eval-vvae")(evaluate)
