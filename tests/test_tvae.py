@@ -18,8 +18,9 @@ from lato2.models.layers import Block, FourierEmbed, Rope3D, attend
 from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask
 from lato2.models.topo_batch import TopoBatch, collate_meshes
-from lato2.models.tvae import TVAE
+from lato2.models.tvae import TVAE, loss_fn
 from lato2.models.vertex_embed import quantize
+from lato2.topology import recover_faces
 from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
 
@@ -313,6 +314,11 @@ def test_loss_is_deterministic_and_trains_every_parameter() -> None:
         losses.append(out["loss"])
     assert torch.equal(losses[0], losses[1])
     assert all(p.grad is not None for p in model.parameters())
+    # the trainer's interface: same loss through loss_fn(net, batch)
+    torch.manual_seed(3)
+    loss, metrics = loss_fn(model.eval(), batch)
+    assert set(metrics) == {"asl", "kl"} and float(loss) > 0
+    assert float(loss) == pytest.approx(float(model.loss(batch)["loss"]), rel=1e-6)
     with pytest.raises(ValueError, match="candidate pairs"):
         model.loss(batch_of(v, e))
 
@@ -390,10 +396,16 @@ def test_overfits_a_real_quad_mesh_to_edge_f1_one() -> None:
             loss.backward()
             opt.step()
             if step % 25 == 0:
-                pred = {tuple(x) for x in model.eval().reconstruct(v, e).edges.tolist()}
-                f1 = 2 * len(pred & truth) / (len(pred) + len(truth))
+                pred = model.eval().reconstruct(v, e)
+                found = {tuple(x) for x in pred.edges.tolist()}
+                f1 = 2 * len(found & truth) / (len(found) + len(truth))
                 if f1 == 1.0:
                     break
     finally:
         torch.set_num_threads(threads)
     assert f1 == 1.0, f"edge F1 {f1:.4f} after {step} steps"
+    # exact face recovery from the predicted graph: every authored triangle and quad, and
+    # nothing else (the fox's six n-gons are beyond the default max_face_sides = 4)
+    faces = recover_faces(v, pred.edges.numpy(), pred.probs.numpy())
+    authored = {frozenset(p.tolist()) for p in mesh.polygons() if len(p) <= 4}
+    assert {frozenset(f) for f in faces} == authored

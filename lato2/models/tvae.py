@@ -20,7 +20,7 @@ from torch import Tensor, nn
 
 from lato2.config.tvae import TVAEConfig
 from lato2.models.edge_head import EdgeHead
-from lato2.models.io import register_model
+from lato2.models.io import register_model, unwrap
 from lato2.models.layers import Block, Rope3D
 from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
@@ -35,6 +35,7 @@ class TVAEOutput:
     mu: Tensor | None  # [B,N,latent_dim] (None in deterministic mode)
     logvar: Tensor | None
     z: Tensor | None  # the latent the decoder saw
+    logits: Tensor | None  # [M] edge logits of batch.pairs (None without candidates)
 
 
 @register_model
@@ -92,26 +93,21 @@ class TVAE(nn.Module):
     def forward(
         self, batch: TopoBatch, sample: bool | None = None, generator: torch.Generator | None = None
     ) -> TVAEOutput:
-        """Reparameterised z when ``sample`` (default: in training), the mean otherwise."""
-        if self.config.deterministic:
-            return TVAEOutput(self.decode(None, batch), None, None, None)
-        mu, logvar = self.encode(batch)
-        z = mu
-        if self.training if sample is None else sample:
-            eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
-            z = mu + (0.5 * logvar.clamp(-30.0, 20.0)).exp() * eps
-        return TVAEOutput(self.decode(z, batch), mu, logvar, z)
+        """Reparameterised z when ``sample`` (default: in training), the mean otherwise; edge
+        logits of the batch's candidate pairs when it has them (so DDP sees the whole graph)."""
+        mu = logvar = z = None
+        if not self.config.deterministic:
+            mu, logvar = self.encode(batch)
+            z = mu
+            if self.training if sample is None else sample:
+                eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
+                z = mu + (0.5 * logvar.clamp(-30.0, 20.0)).exp() * eps
+        h = self.decode(z, batch)
+        logits = self.edge_head(h, batch.pairs) if batch.pairs is not None else None
+        return TVAEOutput(h, mu, logvar, z, logits)
 
     def loss(self, batch: TopoBatch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
-        """``asl + kl_weight * kl`` over the batch's candidate pairs (paper eq. 6)."""
-        if batch.pairs is None or batch.labels is None:
-            raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
-        out = self(batch, generator=generator)
-        asl = asymmetric_focal_loss(self.edge_head(out.h, batch.pairs), batch.labels)
-        kl = out.h.new_zeros(())
-        if out.mu is not None and out.logvar is not None:
-            kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()
-        return {"loss": asl + self.config.kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
+        return tvae_loss(self(batch, generator=generator), batch, self.config.kl_weight)
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
@@ -127,3 +123,25 @@ class TVAE(nn.Module):
         if c.pair_mode == "knn":
             return decode_knn(self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e)
         return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size)
+
+
+def tvae_loss(out: TVAEOutput, batch: TopoBatch, kl_weight: float) -> dict[str, Tensor]:
+    """``asl + kl_weight * kl`` over the candidate pairs (paper eq. 6); KL is the mean over
+    real (non-padding) vertices of the per-vertex KL summed over latent channels."""
+    if out.logits is None or batch.labels is None:
+        raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
+    asl = asymmetric_focal_loss(out.logits, batch.labels)
+    kl = out.h.new_zeros(())
+    if out.mu is not None and out.logvar is not None:
+        kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()
+    return {"loss": asl + kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
+
+
+def loss_fn(net: nn.Module, batch: TopoBatch) -> tuple[Tensor, dict[str, float]]:
+    """The `lato2.train` interface; ``net`` may be DDP-wrapped (forward goes through it)."""
+    model = unwrap(net)
+    if not isinstance(model, TVAE):
+        raise TypeError(f"expected a TVAE, got {type(model).__name__}")
+    batch = batch.to(next(model.parameters()).device)
+    parts = tvae_loss(net(batch), batch, model.config.kl_weight)
+    return parts["loss"], {"asl": float(parts["asl"]), "kl": float(parts["kl"])}
