@@ -54,3 +54,51 @@ topo:
   weak_edge_prob: 0.5
   refine_passes: 1
   max_ngon_nonplanarity: 0.25
+data: {use_synthetic: true}
+vvae:
+  point_width: 32
+  enc_base_channels: 16
+  enc_max_channels: 64
+  enc_blocks: 1
+  width: 64
+  heads: 4
+  enc_depth: 2
+  dec_depth: 2
+  mlp_ratio: 4.0
+  attention: full
+  window: 8
+  latent_channels: 32
+  latent_support: store
+  dec_base_channels: 16
+  dec_max_channels: 64
+  dec_blocks: 1
+  cross_heads: 4
+  prune_threshold: 0.5
+  offset_head: true
+  vdf_downsample: true
+  focal_weight: 1.0
+  focal_level_weights: []
+  offset_weight: 1.0
+  kl_weight: 1.0e-06
+  backend: torch
+  plot_meshes: 4
+  train:
+    lr: 0.002
+    weight_decay: 0.0
+    betas: [0.9, 0.999]
+    batch_size: 2
+    grad_clip: 1.0
+    ema: 0.0
+    schedule: cosine
+    warmup_steps: 20
+    min_lr_ratio: 0.05
+    max_steps: 150
+    checkpoint_every: 50
+    log_every: 10
+    eval_every: 0
+    num_workers: 0
+    seed: 0
+    amp: bf16
+    device: auto
+    ddp_find_unused: false
+    progress: true

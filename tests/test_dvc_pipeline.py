@@ -61,7 +61,8 @@ def test_push_clone_pull_is_byte_identical(project: Path, tmp_path: Path) -> Non
     run(["git", "commit", "-qm", "repro"], project)
     clone = tmp_path / "clone"
     run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
-    assert not (clone / "build").exists()
+    # git carries only DVC's .gitignore files under build/; the artifacts come from the remote
+    assert {p.name for p in (clone / "build").rglob("*") if p.is_file()} == {".gitignore"}
     dvc("pull", cwd=clone)
     assert tree_bytes(clone / "build") == tree_bytes(project / "build")
     status = dvc("status", cwd=clone)

@@ -17,11 +17,11 @@ from lato2.config.train import TrainConfig
 
 _VVAE_TRAIN = TrainConfig(
     lr=2e-3,
-    batch_size=4,
-    max_steps=600,
+    batch_size=2,
+    max_steps=150,
     warmup_steps=20,
     min_lr_ratio=0.05,
-    checkpoint_every=100,
+    checkpoint_every=50,
     log_every=10,
 )
 
@@ -29,11 +29,11 @@ _VVAE_TRAIN = TrainConfig(
 class VVAEConfig(Section):
     # encoder: PointNet -> scatter-mean into the fine grid -> strided residual blocks
     point_width: int = Field(32, ge=4)  # PointNet hidden width
-    enc_base_channels: int = Field(32, ge=4)  # channels at the fine grid
-    enc_max_channels: int = Field(128, ge=4)
+    enc_base_channels: int = Field(16, ge=4)  # channels at the fine grid
+    enc_max_channels: int = Field(64, ge=4)
     enc_blocks: int = Field(1, ge=0)  # residual blocks per level, after each downsample
     # transformers at the latent grid (paper: width 512, 8 heads)
-    width: int = Field(128, ge=8)
+    width: int = Field(64, ge=8)
     heads: int = Field(4, ge=1)
     enc_depth: int = Field(2, ge=0)  # encoder sparse-transformer blocks
     dec_depth: int = Field(2, ge=0)  # decoder latent-transformer blocks
@@ -46,8 +46,8 @@ class VVAEConfig(Section):
     # the cells the sampled points reach
     latent_support: Literal["store", "points"] = "store"
     # decoder: per level subdivide -> conv -> prune head -> cross-attention to the latent
-    dec_base_channels: int = Field(32, ge=4)  # channels at the fine grid
-    dec_max_channels: int = Field(128, ge=4)
+    dec_base_channels: int = Field(16, ge=4)  # channels at the fine grid
+    dec_max_channels: int = Field(64, ge=4)
     dec_blocks: int = Field(1, ge=0)  # residual conv blocks per level
     cross_heads: int = Field(4, ge=1)
     prune_threshold: float = Field(0.5, gt=0, lt=1)
@@ -98,16 +98,16 @@ PAPER_SIZES: dict[str, object] = dict(
     point_width=128,
     enc_base_channels=64,
     enc_max_channels=512,
-    enc_blocks=2,
+    enc_blocks=3,
     width=512,
     heads=8,
-    enc_depth=12,
-    dec_depth=12,
+    enc_depth=24,
+    dec_depth=24,
     attention="window",
     window=8,
     latent_channels=32,
     dec_base_channels=64,
     dec_max_channels=512,
-    dec_blocks=2,
+    dec_blocks=3,
     cross_heads=8,
 )

@@ -3,8 +3,10 @@
 Weights are stored as ``[K^3, C_in, C_out]`` (offset-major, x-major offsets), i.e. a
 ``Conv3d`` weight ``[C_out, C_in, kx, ky, kz]`` permuted; ``conv3d_weight_to_sparse`` converts.
 Two algorithms compute the same submanifold conv from the cached kernel map:
-``"gather_scatter"`` (per offset: gather hit rows, matmul, ``index_add``) and ``"im2col"``
-(gather ``[N, K^3, C]`` with a zero row for misses, one matmul).
+``"im2col"`` (default; gather ``[rows, K^3*C]`` in row chunks with a zero row for misses, one
+matmul per chunk) and ``"gather_scatter"`` (per offset: gather hit rows, matmul,
+``index_add``). im2col measured 1.6-7x faster on CPU in ``bench/bench_sparse_conv.py``; both
+use one hand-written backward that stores no gathered copies.
 """
 
 from __future__ import annotations

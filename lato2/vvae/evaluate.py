@@ -64,8 +64,10 @@ def evaluate_meshes(
     for s in range(0, len(indices), batch_size):
         items = [store.get(int(i), keys=EVAL_KEYS) for i in indices[s : s + batch_size]]
         batch = collate(
-            [{k: torch.from_numpy(np.asarray(v)) if k in EVAL_KEYS else v for k, v in it.items()}
-             for it in items]
+            [
+                {k: torch.from_numpy(np.asarray(v)) if k in EVAL_KEYS else v for k, v in it.items()}
+                for it in items
+            ]
         )
         kwargs, _ = model_inputs(to_device(batch, device), model.fine_res)
         decoded = model(**kwargs).decoded

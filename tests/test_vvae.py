@@ -1,0 +1,228 @@
+"""V-VAE: point-order invariance, teacher forcing / top-1 forcing, loss, ablations, paper-scale
+size, overfitting one mesh, and the train-vvae / eval-vvae stages on tiny stores."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from lato2.config import Params, parse_params
+from lato2.config.vvae import VVAEConfig
+from lato2.data import open_store
+from lato2.data.dataset import collate
+from lato2.data.store_write import sample_folders
+from lato2.mesh.normalize import normalize
+from lato2.mesh.obj import load_obj, save_obj
+from lato2.models.io import load_model
+from lato2.models.vvae import VVAE, decoded_vertices
+from lato2.models.vvae_loss import vvae_loss
+from lato2.vvae import METRIC_KEYS, eval_vvae, train_vvae
+from lato2.vvae.batch import TRAIN_KEYS, model_inputs
+from lato2.vvae.evaluate import score_mesh
+
+SHARED = Path("/work/shared/meshes")
+MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
+FINE, LATENT = 32, 8
+TINY = dict(
+    point_width=16,
+    enc_base_channels=16,
+    enc_max_channels=32,
+    width=32,
+    heads=2,
+    enc_depth=1,
+    dec_depth=1,
+    dec_base_channels=16,
+    dec_max_channels=32,
+    cross_heads=2,
+)
+
+
+def _params(store_train: dict | None = None, **vvae) -> Params:
+    train = {"batch_size": 2, "max_steps": 4, "checkpoint_every": 2, "progress": False}
+    return parse_params(
+        {
+            "seed": 3,
+            "sample": {"num_points": 1024, "workers": 1},
+            "grid": {"fine_res": FINE, "latent_res": LATENT},
+            "split": {"val_fraction": 0.4, "test_fraction": 0.0},
+            "vvae": {**TINY, **vvae, "train": {**train, **(store_train or {})}},
+        }
+    )
+
+
+def _store(root: Path, names: tuple[str, ...], salt: str = "") -> Path:
+    folder = root / "src"
+    (folder / "meshes").mkdir(parents=True)
+    for n in names:
+        save_obj(folder / "meshes" / f"{n}.obj", normalize(load_obj(SHARED / f"{n}.obj")))
+    rows = "".join(f"{n},test,ok\n" for n in names)
+    (folder / "manifest.csv").write_text("id,source,status\n" + rows)
+    p = _params()
+    p = p.model_copy(update={"split": p.split.model_copy(update={"salt": salt})})
+    sample_folders([folder], root / "store", p)
+    return root / "store"
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _store(tmp_path_factory.mktemp("vvae"), MESHES)
+
+
+def _batch(store: Path, n: int = 2) -> dict:
+    s = open_store(store)
+    items = [s.get(i, keys=TRAIN_KEYS) for i in range(n)]
+    return collate(
+        [
+            {k: torch.from_numpy(np.asarray(v)) if k in TRAIN_KEYS else v for k, v in it.items()}
+            for it in items
+        ]
+    )
+
+
+def _model(**over: object) -> VVAE:
+    torch.manual_seed(0)
+    return VVAE(VVAEConfig(**{**TINY, **over}), FINE, LATENT)
+
+
+def test_encoder_ignores_point_order(store: Path) -> None:
+    b = _batch(store)
+    m = _model().eval()
+    kw, _ = model_inputs(b, FINE)
+    perm = torch.randperm(len(b["points"]), generator=torch.Generator().manual_seed(1))
+    kw_p = {**kw, **{k: kw[k][perm] for k in ("points", "normals", "vdf", "points_batch")}}
+    with torch.no_grad():
+        a, p = m.encode(**kw), m.encode(**kw_p)
+    assert torch.equal(a.mu.coords, p.mu.coords)
+    torch.testing.assert_close(a.mu.feats, p.mu.feats, atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(a.logvar, p.logvar, atol=1e-5, rtol=1e-4)
+
+
+def test_teacher_forcing_keeps_exactly_true_children(store: Path) -> None:
+    b = _batch(store)
+    m = _model()
+    kw, t = model_inputs(b, FINE)
+    d = m(**kw, targets=t).decoded
+    for lv in d.levels:
+        assert torch.equal(lv.keep, lv.labels)
+    fine = d.levels[-1]
+    assert fine.res == FINE and int(fine.keep.sum()) == len(d.coords)
+    assert bool(t.labels(d.coords, FINE).all())
+    # every true fine cell whose latent cell is in the support is reached
+    assert len(d.coords) == len(b["fine_coords"])
+
+
+def test_inference_keeps_at_least_one_child_per_parent(store: Path) -> None:
+    b = _batch(store)
+    m = _model(prune_threshold=0.999).eval()  # an untrained net would prune almost all
+    kw, _ = model_inputs(b, FINE)
+    with torch.no_grad():
+        d = m(**kw).decoded
+    for lv in d.levels[1:]:
+        per_parent = lv.keep.view(-1, 8).sum(1)
+        assert bool((per_parent >= 1).all())
+    for cells, pos in decoded_vertices(d, FINE):
+        assert len(cells) >= 1 and np.abs(pos).max() <= 0.5
+
+
+def _train_steps(m: VVAE, b: dict, steps: int, lr: float) -> list[float]:
+    opt = torch.optim.AdamW(m.parameters(), lr=lr)
+    kw, t = model_inputs(b, FINE)
+    losses = []
+    for _ in range(steps):
+        loss, _ = vvae_loss(m(**kw, targets=t), t, m.config)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss))
+    return losses
+
+
+def test_loss_goes_down(store: Path) -> None:
+    losses = _train_steps(_model(), _batch(store), 12, 3e-3)
+    assert np.mean(losses[-3:]) < 0.7 * np.mean(losses[:3])
+
+
+@pytest.mark.parametrize(
+    "over",
+    [
+        {"offset_head": False},
+        {"vdf_downsample": False},
+        {"attention": "window", "window": 4},
+        {"latent_support": "points"},
+    ],
+)
+def test_ablation_switches_build_and_run(store: Path, over: dict) -> None:
+    m = _model(**over)
+    b = _batch(store)
+    kw, t = model_inputs(b, FINE)
+    loss, metrics = vvae_loss(m(**kw, targets=t), t, m.config)
+    loss.backward()
+    assert torch.isfinite(loss)
+    assert ("offset" in metrics) == m.config.offset_head
+    if not m.config.offset_head:
+        assert m.offset_head is None
+    if not m.config.vdf_downsample:
+        assert len(m.downs) == 0 and m.pool_res == LATENT
+
+
+def test_paper_scale_parameter_count() -> None:
+    with torch.device("meta"):
+        m = VVAE(VVAEConfig.paper(), 1024, 64)
+    n = sum(p.numel() for p in m.parameters() if p.requires_grad)
+    assert abs(n - 320e6) <= 0.2 * 320e6, n
+
+
+def test_bad_inputs_are_errors(store: Path) -> None:
+    with pytest.raises(ValueError, match="times 2"):
+        VVAE(VVAEConfig(**TINY), 48, 16)
+    with pytest.raises(ValueError, match="focal_level_weights"):
+        VVAE(VVAEConfig(**TINY, focal_level_weights=(1.0,)), FINE, LATENT)
+    kw, _ = model_inputs(_batch(store), FINE)
+    with pytest.raises(ValueError, match="support"):
+        _model().encode(**{**kw, "support": None})
+
+
+@pytest.mark.slow
+def test_overfit_one_mesh(store: Path) -> None:
+    b = _batch(store, 1)
+    m = _model(kl_weight=0.0)
+    _train_steps(m, b, 250, 3e-3)
+    m.eval()
+    kw, _ = model_inputs(b, FINE)
+    with torch.no_grad():
+        ((cells, pos),) = decoded_vertices(m(**kw).decoded, FINE)
+    gt = open_store(store).get(0, keys=["vertices"])["vertices"]
+    s = score_mesh(cells, pos, np.asarray(gt, np.float64), FINE)
+    assert s["vertex_f1"] >= 0.99, s
+    assert s["cd_l1"] < 0.25 / FINE, s
+
+
+def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> None:
+    out = tmp_path / "vvae"
+    metrics = train_vvae(store, out, _params())
+    on_disk = json.loads((out / "metrics.json").read_text())
+    assert set(on_disk) == {*METRIC_KEYS, "num_meshes"} and on_disk == metrics
+    assert on_disk["num_meshes"] == len(open_store(store).indices("val"))
+    assert (out / "val_vertices.png").read_bytes()[:4] == b"\x89PNG"
+    assert isinstance(load_model(out), VVAE)
+    assert (out / "live").is_dir()
+    # rerun = resume of a finished run: same metrics, same bytes
+    assert train_vvae(store, out, _params()) == metrics
+    unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "kenney_flag"))
+    res = eval_vvae(out, unseen, tmp_path / "eval.json")
+    assert res["num_meshes"] == 2
+    assert json.loads((tmp_path / "eval.json").read_text()) == res
+
+
+def test_use_synthetic_false_without_real_meshes_is_an_error(store: Path, tmp_path: Path) -> None:
+    from lato2.vvae.batch import train_dataset
+
+    s = open_store(store)
+    assert len(train_dataset(s, False)) == len(train_dataset(s, True))  # no synth-* here
+    s.ids = [f"synth-{i}" for i in s.ids]
+    with pytest.raises(ValueError, match="no training meshes"):
+        train_dataset(s, False)
