@@ -97,7 +97,7 @@ def test_closed_mesh_is_manifold_and_consistently_wound() -> None:
     v, f = _sphere()
     got = recover_faces(v, _edges(f))
     assert _canon(got) == _canon(f)
-    directed = Counter((a, b) for p in got for a, b in zip(p, p[1:] + p[:1]))
+    directed = Counter((a, b) for p in got for a, b in zip(p, p[1:] + p[:1], strict=True))
     assert max(directed.values()) == 1  # each directed edge once: consistent winding
     undirected = Counter((min(a, b), max(a, b)) for a, b in directed)
     assert set(undirected.values()) == {2}  # closed and edge-manifold
@@ -112,7 +112,9 @@ def test_each_edge_bounds_at_most_two_faces_on_real_mesh() -> None:
         pytest.skip("shared mesh set not present")
     m = load_obj(path)
     got = recover_faces(m.vertices, m.edges(), max_face_sides=BAR_SIDES)
-    use = Counter((min(a, b), max(a, b)) for p in got for a, b in zip(p, p[1:] + p[:1]))
+    use = Counter(
+        (min(a, b), max(a, b)) for p in got for a, b in zip(p, p[1:] + p[:1], strict=True)
+    )
     assert max(use.values()) <= 2
     assert all(len(set(p)) == len(p) for p in got)
 

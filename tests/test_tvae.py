@@ -317,8 +317,8 @@ def test_loss_is_deterministic_and_trains_every_parameter() -> None:
     # the trainer's interface: same loss through loss_fn(net, batch)
     torch.manual_seed(3)
     loss, metrics = loss_fn(model.eval(), batch)
-    assert set(metrics) == {"asl", "kl"} and float(loss) > 0
-    assert float(loss) == pytest.approx(float(model.loss(batch)["loss"]), rel=1e-6)
+    assert set(metrics) == {"asl", "kl"} and loss.item() > 0
+    assert loss.item() == pytest.approx(model.loss(batch)["loss"].item(), rel=1e-6)
     with pytest.raises(ValueError, match="candidate pairs"):
         model.loss(batch_of(v, e))
 

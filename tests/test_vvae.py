@@ -137,7 +137,7 @@ def _train_steps(m: VVAE, b: dict, steps: int, lr: float) -> list[float]:
         opt.zero_grad()
         loss.backward()
         opt.step()
-        losses.append(float(loss))
+        losses.append(float(loss.detach()))
     return losses
 
 
@@ -212,7 +212,7 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     assert (out / "live").is_dir()
     # rerun = resume of a finished run: same metrics, same bytes
     assert train_vvae(store, out, _params()) == metrics
-    unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "kenney_flag"))
+    unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))
     res = eval_vvae(out, unseen, tmp_path / "eval.json")
     assert res["num_meshes"] == 2
     assert json.loads((tmp_path / "eval.json").read_text()) == res

@@ -14,6 +14,8 @@ from torch import Tensor, nn
 
 from lato2.models.masks import AttnMask
 
+RopeAngles = tuple[Tensor, Tensor]  # cos, sin from `Rope3D.angles`
+
 
 class FourierEmbed(nn.Module):
     """``[x, sin(f_k x), cos(f_k x)]`` per axis for x in [-1,1], then a linear layer.
@@ -53,12 +55,12 @@ class Rope3D(nn.Module):
         inv = 1.0 / base ** (torch.arange(half, dtype=torch.float32) / half)
         self.register_buffer("inv_freq", inv, persistent=False)
 
-    def angles(self, pos: Tensor) -> tuple[Tensor, Tensor]:
+    def angles(self, pos: Tensor) -> RopeAngles:
         """cos, sin of shape ``[B,1,N,3,half]`` for integer positions ``[B,N,3]``."""
         ang = pos.to(self.inv_freq.dtype)[..., None] * self.inv_freq
         return ang.cos()[:, None], ang.sin()[:, None]
 
-    def forward(self, x: Tensor, cs: tuple[Tensor, Tensor]) -> Tensor:
+    def forward(self, x: Tensor, cs: RopeAngles) -> Tensor:
         cos, sin = cs
         n_rot = 6 * self.half
         xr = x[..., :n_rot].unflatten(-1, (3, 2, self.half))
@@ -101,7 +103,7 @@ class Attention(nn.Module):
         x: Tensor,
         mask: AttnMask | None,
         rope: Rope3D | None = None,
-        rope_cs: tuple[Tensor, Tensor] | None = None,
+        rope_cs: RopeAngles | None = None,
         max_dense_n: int = 4096,
     ) -> Tensor:
         b, n, _ = x.shape
@@ -151,7 +153,7 @@ class Block(nn.Module):
         x: Tensor,
         mask: AttnMask | None,
         rope: Rope3D | None = None,
-        rope_cs: tuple[Tensor, Tensor] | None = None,
+        rope_cs: RopeAngles | None = None,
         cond: Tensor | None = None,
         max_dense_n: int = 4096,
     ) -> Tensor:

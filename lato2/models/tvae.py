@@ -21,7 +21,7 @@ from torch import Tensor, nn
 from lato2.config.tvae import TVAEConfig
 from lato2.models.edge_head import EdgeHead
 from lato2.models.io import register_model, unwrap
-from lato2.models.layers import Block, Rope3D
+from lato2.models.layers import Block, Rope3D, RopeAngles
 from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
 from lato2.models.topo_batch import TopoBatch, collate_meshes
@@ -62,7 +62,7 @@ class TVAE(nn.Module):
         self.edge_head = EdgeHead(c.width, c.edge_hidden, c.edge_depth)
 
     # ------------------------------------------------------------------ the model
-    def _context(self, batch: TopoBatch) -> tuple[Tensor, AttnMask | None, tuple | None]:
+    def _context(self, batch: TopoBatch) -> tuple[Tensor, AttnMask | None, RopeAngles | None]:
         ij = quantize(batch.coords, self.config.bins)
         full = None if bool(batch.valid.all()) else KeyPaddingMask(batch.valid)
         cs = self.rope.angles(ij) if self.rope is not None else None

@@ -65,7 +65,7 @@ def decode_all_pairs(
         found_e.append(torch.stack([ii + r0, jj + r0 + 1], 1))
         found_p.append(prob[ii, jj])
         r0 = r1
-    return _scores(found_e, found_p, n, n * (n - 1) // 2)
+    return _scores(found_e, found_p, n, n * (n - 1) // 2, h.device)
 
 
 @torch.no_grad()
@@ -90,19 +90,27 @@ def decode_pairs(
         keep = prob >= threshold
         found_e.append(c[keep])
         found_p.append(prob[keep])
-    return _scores(found_e, found_p, n, len(pairs))
+    return _scores(found_e, found_p, n, len(pairs), h.device)
+
+
+def _numpy(x: np.ndarray | Tensor) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, Tensor) else np.asarray(x)
+
+
+def edge_recall(candidates: np.ndarray, edges: np.ndarray | Tensor, n: int) -> float:
+    """Fraction of the true ``edges`` that appear among candidate pairs ``[M,2]`` (i<j)."""
+    e = canonical_edges(_numpy(edges), n)
+    if not len(e):
+        return 1.0
+    cand = np.asarray(candidates, np.int64).reshape(-1, 2)
+    hit = np.isin(pair_keys(e[:, 0], e[:, 1], n), pair_keys(cand[:, 0], cand[:, 1], n))
+    return float(hit.mean())
 
 
 def knn_recall(coords: np.ndarray | Tensor, edges: np.ndarray | Tensor, k: int) -> float:
     """Fraction of the true edges that are kNN candidate pairs (the kNN mode's ceiling)."""
-    pts = np.asarray(coords.detach().cpu() if isinstance(coords, Tensor) else coords)
-    n = len(pts)
-    e = canonical_edges(np.asarray(edges.cpu() if isinstance(edges, Tensor) else edges), n)
-    if not len(e):
-        return 1.0
-    cand = knn_pairs(pts, k)
-    hit = np.isin(pair_keys(e[:, 0], e[:, 1], n), pair_keys(cand[:, 0], cand[:, 1], n))
-    return float(hit.mean())
+    pts = _numpy(coords)
+    return edge_recall(knn_pairs(pts, k), edges, len(pts))
 
 
 def decode_knn(
@@ -115,17 +123,20 @@ def decode_knn(
     true_edges: np.ndarray | Tensor | None = None,
 ) -> PairScores:
     """Score only kNN candidate pairs; with ``true_edges``, also report their recall."""
-    pts = np.asarray(coords.detach().cpu() if isinstance(coords, Tensor) else coords)
-    cand = torch.from_numpy(knn_pairs(pts, k))
-    out = decode_pairs(head, h, cand, threshold, chunk_size)
+    pts = _numpy(coords)
+    cand = knn_pairs(pts, k)
+    out = decode_pairs(head, h, torch.from_numpy(cand), threshold, chunk_size)
     if true_edges is None:
         return out
-    return PairScores(out.edges, out.probs, out.num_scored, knn_recall(pts, true_edges, k))
+    return PairScores(out.edges, out.probs, out.num_scored, edge_recall(cand, true_edges, len(pts)))
 
 
-def _scores(edges: list[Tensor], probs: list[Tensor], n: int, scored: int) -> PairScores:
+def _scores(
+    edges: list[Tensor], probs: list[Tensor], n: int, scored: int, device: torch.device
+) -> PairScores:
     if not edges:
-        return PairScores(torch.zeros(0, 2, dtype=torch.long), torch.zeros(0), scored)
+        empty = torch.zeros(0, 2, dtype=torch.long, device=device)
+        return PairScores(empty, torch.zeros(0, device=device), scored)
     e, p = torch.cat(edges).long(), torch.cat(probs).float()
     order = torch.argsort(e[:, 0] * n + e[:, 1])
     return PairScores(e[order], p[order], scored)

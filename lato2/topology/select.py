@@ -72,7 +72,7 @@ class Candidates:
         for k in np.unique(size):
             ids = np.flatnonzero(size == k)
             rows = self.verts[self.offsets[ids][:, None] + np.arange(k)].tolist()
-            for i, row in zip(ids.tolist(), rows):
+            for i, row in zip(ids.tolist(), rows, strict=True):
                 out[i] = row
         return out
 
