@@ -17,6 +17,7 @@ from lato2.config.sample import SampleConfig
 from lato2.config.split import SplitConfig
 from lato2.config.synth import SynthConfig
 from lato2.config.topo import TopoConfig
+from lato2.config.tvae import TVAEConfig
 from lato2.config.vvae import VVAEConfig
 
 
@@ -35,6 +36,7 @@ class Params(Section):
     topo: TopoConfig = TopoConfig()
     data: DataConfig = DataConfig()
     vvae: VVAEConfig = VVAEConfig()
+    tvae: TVAEConfig = TVAEConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:

@@ -8,6 +8,17 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from lato2.config.base import Section
+from lato2.config.train import TrainConfig
+
+_TVAE_TRAIN = TrainConfig(
+    lr=2e-3,
+    batch_size=4,
+    max_steps=300,
+    warmup_steps=20,
+    min_lr_ratio=0.05,
+    checkpoint_every=100,
+    log_every=10,
+)
 
 
 class TVAEConfig(Section):
@@ -33,6 +44,11 @@ class TVAEConfig(Section):
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
     pair_mode: Literal["all", "knn"] = "all"  # all pairs i<j, or kNN candidates
     infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
+    # stage (lato2.topology.tvae_stage)
+    max_vertices: int = Field(2048, ge=2)  # bigger meshes are skipped in training, not in eval
+    recover_max_degree: float = Field(12.0, gt=0)  # denser predicted graphs get no faces
+    plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the wireframe PNG
+    train: TrainConfig = _TVAE_TRAIN
 
     @model_validator(mode="after")
     def _shapes(self) -> TVAEConfig:

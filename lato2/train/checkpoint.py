@@ -21,7 +21,7 @@ from torch import nn
 
 from lato2.models.io import unwrap
 from lato2.train.ema import EMA
-from lato2.utils.atomic import atomic_path, write_json
+from lato2.utils.atomic import atomic_path, recover, write_json
 
 FORMAT = 1
 STATE_JSON = "state.json"
@@ -112,7 +112,7 @@ def save_checkpoint(
 
 def read_state(path: str | Path) -> dict[str, Any] | None:
     """The checkpoint's JSON state, or None when ``path`` holds no checkpoint."""
-    f = Path(path) / STATE_JSON
+    f = recover(path) / STATE_JSON
     if not f.is_file():
         return None
     doc = json.loads(f.read_text())

@@ -23,14 +23,32 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         if path.is_dir() and not path.is_symlink():
-            old = path.with_name(f".{path.name}.old.{os.getpid()}")
+            old = _backup_name(path)
             os.replace(path, old)
-            os.replace(tmp, path)
+            os.replace(tmp, path)  # a kill between the two renames is undone by recover()
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
     finally:
         shutil.rmtree(tmp.parent, ignore_errors=True)
+
+
+def _backup_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.old.{os.getpid()}")
+
+
+def recover(path: str | Path) -> Path:
+    """Undo a replacement of directory ``path`` that was killed between its two renames.
+
+    Readers of directories written by ``atomic_path`` call this first: if ``path`` is gone
+    but its previous version still stands aside, that version is put back.
+    """
+    path = Path(path)
+    if not path.exists():
+        olds = sorted(path.parent.glob(f".{path.name}.old.*"), key=lambda p: p.stat().st_mtime)
+        if olds:
+            os.replace(olds[-1], path)
+    return path
 
 
 def write_bytes(path: str | Path, data: bytes) -> None:
