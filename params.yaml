@@ -102,3 +102,47 @@ vvae:
     device: auto
     ddp_find_unused: false
     progress: true
+tvae:
+  bins: 1024
+  fourier_width: 96
+  width: 128
+  heads: 4
+  enc_depth: 4
+  dec_depth: 4
+  mlp_ratio: 4.0
+  latent_dim: 16
+  rope: true
+  edge_hidden: 256
+  edge_depth: 1
+  deterministic: false
+  dense_mask_max_n: 4096
+  knn_k: 16
+  num_random_negatives: 8
+  kl_weight: 0.0001
+  threshold: 0.5
+  chunk_size: 65536
+  pair_mode: all
+  infer_knn_k: 32
+  max_vertices: 2048
+  recover_max_degree: 12.0
+  plot_meshes: 4
+  train:
+    lr: 0.002
+    weight_decay: 0.0
+    betas: [0.9, 0.999]
+    batch_size: 4
+    grad_clip: 1.0
+    ema: 0.0
+    schedule: cosine
+    warmup_steps: 20
+    min_lr_ratio: 0.05
+    max_steps: 300
+    checkpoint_every: 100
+    log_every: 10
+    eval_every: 0
+    num_workers: 0
+    seed: 0
+    amp: bf16
+    device: auto
+    ddp_find_unused: false
+    progress: true

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from typer.testing import CliRunner
 
 from lato2.config import Params, parse_params
 from lato2.config.vvae import VVAEConfig
@@ -23,6 +24,7 @@ from lato2.models.vvae_loss import vvae_loss
 from lato2.vvae import METRIC_KEYS, eval_vvae, train_vvae
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs
 from lato2.vvae.evaluate import score_mesh
+from pipeline.cli import app
 
 SHARED = Path("/work/shared/meshes")
 MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
@@ -210,12 +212,20 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     assert (out / "val_vertices.png").read_bytes()[:4] == b"\x89PNG"
     assert isinstance(load_model(out), VVAE)
     assert (out / "live").is_dir()
+    png = (out / "val_vertices.png").read_bytes()
     # rerun = resume of a finished run: same metrics, same bytes
     assert train_vvae(store, out, _params()) == metrics
+    assert (out / "val_vertices.png").read_bytes() == png
     unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))
     res = eval_vvae(out, unseen, tmp_path / "eval.json")
     assert res["num_meshes"] == 2
     assert json.loads((tmp_path / "eval.json").read_text()) == res
+    cli = ["eval-vvae", "--checkpoint", str(out), "--store", str(unseen), "--out"]
+    run = CliRunner().invoke(app, [*cli, str(tmp_path / "cli.json")])
+    assert run.exit_code == 0, run.output
+    assert json.loads((tmp_path / "cli.json").read_text()) == res
+    bad = CliRunner().invoke(app, [*cli[:2], str(tmp_path), *cli[2:], str(tmp_path / "x.json")])
+    assert bad.exit_code == 1 and "model file not found" in bad.output
 
 
 def test_use_synthetic_false_without_real_meshes_is_an_error(store: Path, tmp_path: Path) -> None:

@@ -1,0 +1,118 @@
+"""T-VAE reconstruction scores on stored meshes (paper Table 2, row 1: ground-truth vertices).
+
+Per mesh: encode the true connectivity, decode every pair (chunked, the model's ``pair_mode``
+and ``threshold``), recover polygon faces from the predicted edges and their probabilities,
+and compare with the stored polygon mesh: edge and face P/R/F1 as sets, and the surface
+metrics (CD-L2, CD-L1, HD, |NC|) of the recovered mesh against the true one.
+
+A prediction with no surface (no faces, or zero area) has no nearest neighbours to measure;
+it gets the worst value any surface in the unit box can get (`NO_SURFACE`): CD-L1 = HD =
+sqrt(3), CD-L2 = 3, |NC| = 0. Means over a set therefore never hide a failed mesh.
+
+Stored polygons that repeat a corner (vertex clustering can fold a quad into ``a b c b``) have
+no place in a simple graph's face set and no canonical form; they are left out of the true
+face set (`simple_polygons`), so the face score counts only faces a graph can express.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from lato2.config import Params
+from lato2.data.store import SampleStore
+from lato2.mesh.polymesh import PolyMesh
+from lato2.metrics import polygon_prf, set_prf, surface_metrics
+from lato2.metrics.sampling import triangle_frames
+from lato2.models.tvae import TVAE
+from lato2.topology.faces import recover_faces
+
+METRIC_KEYS: tuple[str, ...] = (
+    "edge_precision",
+    "edge_recall",
+    "edge_f1",
+    "face_precision",
+    "face_recall",
+    "face_f1",
+    "cd_l2",
+    "cd_l1",
+    "hd",
+    "nc",
+)
+EVAL_KEYS = ("vertices", "edges", "faces_tri", "faces_poly_index", "faces_poly_size")
+NO_SURFACE = {"cd_l1": math.sqrt(3.0), "cd_l2": 3.0, "hd": math.sqrt(3.0), "nc": 0.0}
+
+
+@dataclass(frozen=True)
+class MeshResult:
+    id: str
+    vertices: np.ndarray  # [V,3] float64, the true vertices (shared by both meshes)
+    gt_edges: np.ndarray  # [E,2] int64 i<j
+    pred_edges: np.ndarray  # [E',2] int64 i<j
+    faces: list[list[int]]  # recovered polygons
+    scores: dict[str, float]
+
+
+def simple_polygons(mesh: PolyMesh) -> list[np.ndarray]:
+    """The polygons of ``mesh`` whose corners are distinct."""
+    return [p for p in mesh.polygons() if len(np.unique(p)) == len(p)]
+
+
+def _surface(pred: PolyMesh, gt_vertices: np.ndarray, gt_tris: np.ndarray, params: Params) -> dict:
+    tris, _ = pred.triangulate()
+    if not len(tris) or not float(triangle_frames(pred.vertices, tris)[0].sum()) > 0.0:
+        return dict(NO_SURFACE)
+    s = surface_metrics(
+        (pred.vertices, tris), (gt_vertices, gt_tris), params.metrics.num_points, params.seed
+    )
+    return s.as_dict()
+
+
+def score_mesh(model: TVAE, item: dict, params: Params) -> MeshResult:
+    """Reconstruct one store item's connectivity and score it against the item."""
+    v = np.asarray(item["vertices"], np.float64)
+    gt_e = np.asarray(item["edges"], np.int64).reshape(-1, 2)
+    pred = model.reconstruct(v, gt_e)
+    pred_e, probs = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
+    # A graph far denser than any mesh (an untrained model) would make cycle search explode.
+    too_dense = 2 * len(pred_e) > model.config.recover_max_degree * max(len(v), 1)
+    faces = (
+        []
+        if too_dense
+        else recover_faces(v, pred_e, probs, params.topo.max_face_sides, params.topo)
+    )
+    gt = PolyMesh(v, item["faces_poly_index"], item["faces_poly_size"])
+    edge, face = set_prf(pred_e, gt_e), polygon_prf(faces, simple_polygons(gt))
+    scores = {
+        "edge_precision": edge.precision,
+        "edge_recall": edge.recall,
+        "edge_f1": edge.f1,
+        "face_precision": face.precision,
+        "face_recall": face.recall,
+        "face_f1": face.f1,
+        **_surface(PolyMesh.from_polygons(v, faces), v, np.asarray(item["faces_tri"]), params),
+    }
+    return MeshResult(str(item["id"]), v, gt_e, pred_e, faces, scores)
+
+
+@torch.no_grad()
+def evaluate_meshes(
+    model: TVAE, store: SampleStore, indices: Sequence[int], params: Params
+) -> list[MeshResult]:
+    """Scores of the meshes at store positions ``indices`` (the model is put in eval mode)."""
+    if not isinstance(model, TVAE):
+        raise TypeError(f"expected a TVAE, got {type(model).__name__}")
+    model.eval()
+    return [score_mesh(model, store.get(int(i), keys=EVAL_KEYS), params) for i in indices]
+
+
+def mean_scores(results: Sequence[MeshResult]) -> dict[str, float]:
+    """Mean of every metric key over the meshes, plus ``num_meshes``; empty is an error."""
+    if not results:
+        raise ValueError("no meshes to evaluate")
+    means = {k: float(np.mean([r.scores[k] for r in results])) for k in METRIC_KEYS}
+    return {**means, "num_meshes": len(results)}

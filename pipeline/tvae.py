@@ -1,0 +1,69 @@
+"""`lato2 train-tvae` and `lato2 eval-tvae` (logic in lato2.topology.tvae_stage)."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from lato2.models.io import ModelIOError
+from lato2.topology.tvae_stage import eval_tvae, train_tvae
+from pipeline.common import ParamsOpt, params_or_exit
+
+StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
+
+
+def _fail(stage: str, exc: Exception) -> typer.Exit:
+    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
+    return typer.Exit(1)
+
+
+def _echo(stage: str, metrics: dict, out: Path) -> None:
+    typer.echo(
+        f"{stage}: {metrics['num_meshes']} meshes, edge F1 {metrics['edge_f1']:.4f}, "
+        f"face F1 {metrics['face_f1']:.4f}, CD-L1 {metrics['cd_l1']:.6f} -> {out}"
+    )
+
+
+def train(
+    store: StoreOpt = Path("build/samples"),
+    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/tvae"),
+    params: ParamsOpt = Path("params.yaml"),
+) -> None:
+    """Train the T-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
+    p = params_or_exit(params)
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        metrics = train_tvae(store, out, p)
+    except (ValueError, FileNotFoundError) as exc:
+        raise _fail("train-tvae", exc) from None
+    if metrics:
+        _echo("train-tvae", metrics, out)
+
+
+def evaluate(
+    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="dir with model.json")],
+    store: StoreOpt,
+    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    split: Annotated[
+        str | None, typer.Option("--split", help="train, val or test (default: all meshes)")
+    ] = None,
+    params: ParamsOpt = Path("params.yaml"),
+) -> None:
+    """Reconstruct every mesh of STORE from its true vertices; mean scores to OUT.
+
+    The model's own config sets the decoding (threshold, pair mode); PARAMS gives face
+    recovery (topo), metrics.num_points and the seed of the surface samples."""
+    p = params_or_exit(params)
+    try:
+        metrics = eval_tvae(checkpoint, store, out, p, split)
+    except (ValueError, FileNotFoundError, ModelIOError) as exc:
+        raise _fail("eval-tvae", exc) from None
+    _echo("eval-tvae", metrics, out)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train-tvae")(train)
+    app.command("eval-tvae")(evaluate)
