@@ -1,5 +1,6 @@
-"""Face recovery bench: per-mesh F1 table on ground-truth edges, and speed on a ~100K-edge graph
-against a release-style networkx clique + chordless-cycle search measured in the same run.
+"""Face recovery bench: per-mesh F1 table on ground-truth edges; time on a ~100K-edge graph; and
+the speed ratio against a release-style networkx clique + chordless-cycle search, measured in
+the same run (on the ~10K-edge bunny graph: networkx needs minutes there already).
 
     python bench/bench_faces.py [--table] [--sides 12] [--folder DIR ...]
 
@@ -73,22 +74,31 @@ def table(folders: list[Path], sides: int) -> None:
             )
 
 
+def _best_of(fn, repeats: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
 def speed() -> float:
+    """Absolute time on the ~100K-edge graph; the networkx ratio on the bunny (~10K edges),
+    because networkx's chordless-cycle search takes minutes already there."""
     v, e = big_graph()
     recover_faces(v, e)  # warm-up
-    t = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        ours = recover_faces(v, e)
-        t.append(time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    ref = networkx_faces(e)
-    t_nx = time.perf_counter() - t0
-    ours_t = min(t)
-    print(f"\ngraph: {len(v)} vertices, {len(e)} edges")
-    print(f"recover_faces: {ours_t:.3f} s (best of 3), {len(ours)} faces")
-    print(f"networkx cliques + chordless cycles: {t_nx:.3f} s, {len(ref)} faces")
-    return t_nx / ours_t
+    t_big, faces = _best_of(lambda: recover_faces(v, e), 3)
+    print(f"\n~100K graph: {len(v)} vertices, {len(e)} edges")
+    print(f"recover_faces: {t_big:.3f} s (best of 3), {len(faces)} faces")
+    m = load_reference(ROOT.parent / "shared/meshes/oded_bunny.obj")
+    ev = m.edges()
+    t_ours, ours = _best_of(lambda: recover_faces(m.vertices, ev), 3)
+    t_nx, ref = _best_of(lambda: networkx_faces(ev), 1)
+    print(f"bunny graph: {m.num_vertices} vertices, {len(ev)} edges")
+    print(f"recover_faces: {t_ours:.3f} s (best of 3), {len(ours)} faces")
+    print(f"networkx cliques + chordless 4-cycles: {t_nx:.3f} s, {len(ref)} faces")
+    return t_nx / t_ours
 
 
 def main() -> None:

@@ -26,7 +26,12 @@ from lato2.mesh.obj import load_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.utils.seeding import rng_for
 
-DEFAULT_MESH = Path("/work/shared/meshes/oded_demosthenes_low_res.obj")
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
+
+
+def largest_raw_mesh() -> Path:
+    """The OBJ in data/raw with the most polygons (the issue's benchmark mesh)."""
+    return max(sorted(RAW.glob("*.obj")), key=lambda p: load_obj(p).num_faces)
 
 
 def reference(mesh: PolyMesh, num_points: int, seed: int) -> np.ndarray:
@@ -55,14 +60,15 @@ def _best_interleaved(fns: dict[str, Callable[[], object]], repeats: int) -> dic
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--mesh", type=Path, default=DEFAULT_MESH)
+    ap.add_argument("--mesh", type=Path, default=None, help="default: largest OBJ in data/raw")
     ap.add_argument("--points", type=int, default=819_200)
     ap.add_argument("--fine-res", type=int, default=1024)
     ap.add_argument("--repeats", type=int, default=7)
     args = ap.parse_args()
 
-    mesh = cluster_vertices(normalize(load_obj(args.mesh)), args.fine_res).mesh
-    print(f"mesh: {args.mesh.name} V={mesh.num_vertices} F={mesh.num_faces} K={args.points}")
+    path = args.mesh or largest_raw_mesh()
+    mesh = cluster_vertices(normalize(load_obj(path)), args.fine_res).mesh
+    print(f"mesh: {path.name} V={mesh.num_vertices} F={mesh.num_faces} K={args.points}")
     best = _best_interleaved(
         {
             "ours": lambda: sample_vdf(mesh, args.points, rng_for(0, "sample", "bench"), True),
