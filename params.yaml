@@ -124,7 +124,7 @@ tvae:
   pair_mode: all
   infer_knn_k: 32
   max_vertices: 2048
-  recover_max_degree: 12.0
+  recover_max_degree: 8.0
   plot_meshes: 4
   train:
     lr: 0.002

@@ -224,7 +224,7 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     run = CliRunner().invoke(app, [*cli, str(tmp_path / "cli.json")])
     assert run.exit_code == 0, run.output
     assert json.loads((tmp_path / "cli.json").read_text()) == res
-    bad = CliRunner().invoke(app, [*cli[:2], str(tmp_path), *cli[2:], str(tmp_path / "x.json")])
+    bad = CliRunner().invoke(app, [*cli[:2], str(tmp_path), *cli[3:], str(tmp_path / "x.json")])
     assert bad.exit_code == 1 and "model file not found" in bad.output
 
 

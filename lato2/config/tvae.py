@@ -46,7 +46,7 @@ class TVAEConfig(Section):
     infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
     # stage (lato2.topology.tvae_stage)
     max_vertices: int = Field(2048, ge=2)  # bigger meshes are skipped in training, not in eval
-    recover_max_degree: float = Field(12.0, gt=0)  # denser predicted graphs get no faces
+    recover_max_degree: float = Field(8.0, gt=0)  # denser predicted graphs get no faces
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the wireframe PNG
     train: TrainConfig = _TVAE_TRAIN
 
