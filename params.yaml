@@ -104,15 +104,15 @@ vvae:
     progress: true
 tvae:
   bins: 1024
-  fourier_width: 96
-  width: 128
+  fourier_width: 48
+  width: 64
   heads: 4
   enc_depth: 4
-  dec_depth: 4
+  dec_depth: 2
   mlp_ratio: 4.0
   latent_dim: 16
   rope: true
-  edge_hidden: 256
+  edge_hidden: 128
   edge_depth: 1
   deterministic: false
   dense_mask_max_n: 4096
@@ -123,21 +123,22 @@ tvae:
   chunk_size: 65536
   pair_mode: all
   infer_knn_k: 32
-  max_vertices: 2048
+  max_vertices: 1024
   recover_max_degree: 8.0
   plot_meshes: 4
+  num_threads: 1
   train:
     lr: 0.002
     weight_decay: 0.0
     betas: [0.9, 0.999]
-    batch_size: 4
+    batch_size: 2
     grad_clip: 1.0
     ema: 0.0
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 300
-    checkpoint_every: 100
+    max_steps: 1200
+    checkpoint_every: 300
     log_every: 10
     eval_every: 0
     num_workers: 0

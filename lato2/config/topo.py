@@ -21,3 +21,15 @@ class TopoConfig(Section):
     max_ngon_nonplanarity: float = Field(
         0.25, ge=0.0, description="n-gon corners' RMS distance to their plane / RMS edge length"
     )
+    triangle_mesh_quad_share: float = Field(
+        0.05,
+        ge=0.0,
+        le=1.0,
+        description="below this share of quads the mesh is a triangle mesh: outlines stay holes",
+    )
+    min_orbit_sides: int = Field(
+        3, ge=3, le=64, description="shortest gap orbit (after tri/quad selection) made a face"
+    )
+    gap_passes: int = Field(
+        6, ge=0, le=64, description="face-tracing passes in the gaps the tri/quad faces left"
+    )

@@ -12,11 +12,11 @@ from lato2.config.train import TrainConfig
 
 _TVAE_TRAIN = TrainConfig(
     lr=2e-3,
-    batch_size=4,
-    max_steps=300,
+    batch_size=2,
+    max_steps=1200,
     warmup_steps=20,
     min_lr_ratio=0.05,
-    checkpoint_every=100,
+    checkpoint_every=300,
     log_every=10,
 )
 
@@ -48,6 +48,7 @@ class TVAEConfig(Section):
     max_vertices: int = Field(2048, ge=2)  # bigger meshes are skipped in training, not in eval
     recover_max_degree: float = Field(8.0, gt=0)  # denser predicted graphs get no faces
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the wireframe PNG
+    num_threads: int = Field(1, ge=0)  # torch CPU threads in the stage; 0 = torch default
     train: TrainConfig = _TVAE_TRAIN
 
     @model_validator(mode="after")

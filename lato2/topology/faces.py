@@ -10,8 +10,9 @@ from lato2.config.topo import TopoConfig
 from lato2.mesh.obj import save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.cycles import chordless_quads, covered_triangles, triangles
-from lato2.topology.graph import build_graph
-from lato2.topology.ngons import trace_ngons
+from lato2.topology.graph import Graph, build_graph
+from lato2.topology.holes import drop_holes, is_triangle_mesh
+from lato2.topology.ngons import free_orbits
 from lato2.topology.orient import corner_normals, orient
 from lato2.topology.rotation import build_rotation
 from lato2.topology.select import Candidates, base_score, corner_slots, score, select
@@ -45,16 +46,31 @@ def recover_candidates(
     pairs = np.sort(np.stack([slots.strong_a[ok], slots.strong_b[ok]], 1), 1)
     corners = np.unique(pairs, axis=0) if len(pairs) else pairs
     normal, rot = None, None
-    base = base_score(x, g, cands)
+    base = base_score(x, g, cands, slots)
     for _ in range(1 + cfg.refine_passes):
         rot = build_rotation(x, strong, corners, normal, rot)
         sc = score(g, rot, cands, slots, base)
         tiers = np.unique(sc.wedge_frac)[::-1]
         chosen = orient(cands.subset(select(sc, g.num_edges, cfg.min_wedge_fraction, tiers)), x)
         normal = corner_normals(chosen, x)
-    if max_face_sides >= 5:
-        ngons = trace_ngons(x, strong, rot, chosen, max_face_sides, cfg.max_ngon_nonplanarity)
-        chosen = orient(Candidates.concat([chosen, ngons]), x)
+    tri_mesh = is_triangle_mesh(chosen, cfg.triangle_mesh_quad_share)
+    chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
+    return drop_holes(chosen, g.num_vertices) if tri_mesh else chosen
+
+
+def fill_gaps(
+    x: np.ndarray, g: Graph, chosen: Candidates, max_face_sides: int, cfg: TopoConfig
+) -> Candidates:
+    """Add the gap orbits (``free_orbits``): the sure ones first, pass after pass, since each
+    face added removes gaps and so makes more vertices single-gap; then the rest at once."""
+    for _ in range(cfg.gap_passes):
+        more, sure = free_orbits(
+            x, g, chosen, max_face_sides, cfg.max_ngon_nonplanarity, cfg.min_orbit_sides
+        )
+        if not len(more):
+            break
+        take = sure if sure.any() else np.ones(len(more), bool)
+        chosen = orient(Candidates.concat([chosen, more.subset(np.flatnonzero(take))]), x)
     return chosen
 
 

@@ -24,7 +24,7 @@ class Rotation:
     normal: np.ndarray  # [V,3] float64, unit, arbitrary sign
 
 
-def _unit(x: np.ndarray) -> np.ndarray:
+def unit(x: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(x, axis=-1, keepdims=True)
     return x / np.where(n > 0, n, 1.0)
 
@@ -47,43 +47,47 @@ def _candidate_normals(g: Graph, u: np.ndarray) -> list[np.ndarray]:
     _, vecs = np.linalg.eigh(cov)
     pca = vecs[:, :, 0]
     fallback = np.where(np.linalg.norm(mean, axis=1, keepdims=True) > 1e-9, mean, pca)
-    return [pca, _unit(fallback), vecs[:, :, 1], vecs[:, :, 2]]
+    return [pca, unit(fallback), vecs[:, :, 1], vecs[:, :, 2]]
 
 
-def _angles(u: np.ndarray, src: np.ndarray, normal: np.ndarray) -> np.ndarray:
-    """Angle of each slot's direction in a tangent basis of its source vertex."""
+def tangent_angles(u: np.ndarray, src: np.ndarray, normal: np.ndarray) -> np.ndarray:
+    """Angle of each direction ``u`` in a tangent basis of ``normal[src]`` (counter-clockwise
+    seen from the normal's tip)."""
     axis = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-    e1 = _unit(np.cross(normal, axis))
+    e1 = unit(np.cross(normal, axis))
     e2 = np.cross(normal, e1)
     return np.arctan2(np.einsum("ij,ij->i", u, e2[src]), np.einsum("ij,ij->i", u, e1[src]))
 
 
-def _order(g: Graph, ang: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Slots sorted by (vertex, angle), and the smallest angular gap at each vertex."""
-    order = np.argsort(g.src + (ang + np.pi) / (2 * np.pi + 1e-6), kind="stable")
+def _star(g: Graph, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Slots of ``verts`` (grouped per vertex, in order) and the local CSR pointer."""
+    deg = g.degree[verts]
+    ptr = np.r_[0, np.cumsum(deg)].astype(np.int64)
+    local = np.arange(ptr[-1]) - np.repeat(ptr[:-1], deg)
+    return np.repeat(g.indptr[verts], deg) + local, ptr
+
+
+def _sort_star(ang: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Successor (local index) of each slot in angular order within its vertex group, and the
+    smallest angular gap per group."""
+    deg = np.diff(ptr)
+    grp = np.repeat(np.arange(len(deg)), deg)
+    order = np.argsort(grp + (ang + np.pi) / (2 * np.pi + 1e-6), kind="stable")
     a = ang[order]
-    start = g.indptr[:-1]
-    deg = g.degree
+    has = deg > 0
+    first, last = ptr[:-1][has], ptr[1:][has] - 1
     gap = np.full(len(a), np.inf)
     if len(a):
         gap[:-1] = np.diff(a)
-        last = g.indptr[1:] - 1
-        has = deg >= 2
-        gap[last[has]] = 2 * np.pi + a[start[has]] - a[last[has]]
-    min_gap = np.full(g.num_vertices, np.inf)
-    nz = deg > 0
-    if nz.any():
-        min_gap[nz] = np.minimum.reduceat(gap, start[nz])
-    return order, min_gap
-
-
-def _successor(g: Graph, order: np.ndarray) -> np.ndarray:
-    nxt = np.arange(1, len(order) + 1)
-    has = g.degree > 0
-    nxt[(g.indptr[1:] - 1)[has]] = g.indptr[:-1][has]
-    succ = np.empty(len(order), np.int64)
-    succ[order] = order[nxt] if len(order) else order
-    return succ
+        gap[last] = 2 * np.pi + a[first] - a[last]
+    min_gap = np.full(len(deg), np.inf)
+    if has.any():
+        min_gap[has] = np.minimum.reduceat(gap, first)
+    nxt = np.arange(1, len(a) + 1)
+    nxt[last] = first
+    succ = np.empty(len(a), np.int64)
+    succ[order] = order[nxt]
+    return succ, min_gap
 
 
 AXES = np.eye(3)
@@ -103,10 +107,13 @@ def build_rotation(
     faces found so far; zero rows are ignored). Per vertex the winner is the one whose wedges
     are most often corners of a candidate cycle (``corners``: unique slot pairs ``[C,2]``),
     ties broken by the largest smallest angular gap between projected neighbours. With
-    ``prev`` only its normals and ``normal`` compete (a cheap refinement pass).
+    ``prev`` only its normals and ``normal`` compete (a cheap refinement pass). A vertex
+    leaves the competition once every one of its wedges is a corner (nothing can beat that)
+    or when it has at most three neighbours (every order is then equally good), so the later
+    candidates are only tried on the few hard vertices.
     """
     x = np.asarray(vertices, dtype=np.float64)
-    u = _unit(x[g.nbr] - x[g.src])
+    u = unit(x[g.nbr] - x[g.src])
     nv, ns = g.num_vertices, len(g.src)
     if prev is None:
         cands = _candidate_normals(g, u) + [np.broadcast_to(a, (nv, 3)) for a in AXES]
@@ -114,25 +121,38 @@ def build_rotation(
         cands = [prev.normal]
     if normal is not None:
         given = np.linalg.norm(normal, axis=1) > 1e-12
-        cands.append(np.where(given[:, None], _unit(normal), cands[0]))
+        cands.append(np.where(given[:, None], unit(normal), cands[0]))
+    corners = np.zeros((0, 2), np.int64) if corners is None else corners
+    deg = g.degree
+    wedges = np.where(deg >= 3, deg, np.minimum(deg, 1))
     best = np.full(nv, -np.inf)
     chosen = np.zeros((nv, 3))
-    slots = np.arange(ns)
+    succ = np.arange(ns)
+    todo = np.flatnonzero(deg > 0)
+    loc = np.full(ns, -1, np.int64)
     for cand in cands:
-        order, gap = _order(g, _angles(u, g.src, cand))
-        merit = np.minimum(gap, 2 * np.pi) / (2 * np.pi + 1)
-        if corners is not None and len(corners):
-            succ = _successor(g, order)
-            ca, cb = corners[:, 0], corners[:, 1]
-            hit = (succ[ca] == cb) | (succ[cb] == ca)
-            merit = merit + np.bincount(g.src[ca], hit, nv)
-        better = merit > best + 1e-12
-        chosen[better] = cand[better]
-        best = np.maximum(best, merit)
-    order, _ = _order(g, _angles(u, g.src, chosen))
-    succ = _successor(g, order)
+        if not len(todo):
+            break
+        idx, ptr = _star(g, todo)
+        loc[idx] = np.arange(len(idx))
+        succ_l, gap = _sort_star(tangent_angles(u[idx], g.src[idx], cand), ptr)
+        ca, cb = loc[corners[:, 0]], loc[corners[:, 1]]
+        inside = (ca >= 0) & (cb >= 0)
+        ca, cb = ca[inside], cb[inside]
+        hit = (succ_l[ca] == cb) | (succ_l[cb] == ca)
+        grp = np.repeat(np.arange(len(todo)), np.diff(ptr))
+        hits = np.bincount(grp[ca], hit, len(todo))
+        merit = hits + np.minimum(gap, 2 * np.pi) / (2 * np.pi + 1)
+        better = merit > best[todo] + 1e-12
+        chosen[todo[better]] = cand[todo[better]]
+        best[todo] = np.maximum(best[todo], merit)
+        take = better[grp]
+        succ[idx[take]] = idx[succ_l[take]]
+        loc[idx] = -1
+        done = (np.floor(best[todo]) >= wedges[todo]) | (deg[todo] <= 3)
+        todo = todo[~done]
     pred = np.empty_like(succ)
-    pred[succ] = slots
+    pred[succ] = np.arange(ns)
     return Rotation(succ, pred, chosen)
 
 

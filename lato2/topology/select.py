@@ -87,10 +87,17 @@ class Scored:
 
 
 def nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
-    """RMS distance of the corners to their least-squares plane over the RMS edge length."""
+    """RMS distance of the corners to their least-squares plane over the RMS edge length
+    (zero for triangles, which are computed no further)."""
+    out = np.zeros(len(c))
+    big = np.flatnonzero(c.size > 3)
+    if len(big):
+        out[big] = _nonplanarity(x, c.subset(big) if len(big) < len(c) else c)
+    return out
+
+
+def _nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
     n = len(c)
-    if not n:
-        return np.zeros(0)
     fid = np.repeat(np.arange(n), c.size)
     p = x[c.verts]
     centre = np.stack([np.bincount(fid, p[:, k], n) for k in range(3)], 1) / c.size[:, None]
@@ -136,10 +143,9 @@ def score(g: Graph, rot: Rotation, c: Candidates, slots: CornerSlots, base: np.n
     return Scored(c, wedge_frac, wedge_frac * 4.0 + base, g.slot_edge[slots.b], corner)
 
 
-def base_score(x: np.ndarray, g: Graph, c: Candidates) -> np.ndarray:
+def base_score(x: np.ndarray, g: Graph, c: Candidates, slots: CornerSlots) -> np.ndarray:
     """2 x mean edge probability - min(non-planarity, 1): the rotation-free part of a score."""
-    _, nxt = c.neighbours()
-    eids = g.edge_id(c.verts, nxt)
+    eids = g.slot_edge[slots.b]
     n = len(c)
     fid = np.repeat(np.arange(n), c.size)
     mean_p = np.bincount(fid, g.prob[eids], n) / np.maximum(c.size, 1)

@@ -11,7 +11,9 @@ draws exactly what an uninterrupted one would, whatever the number of loader wor
 
 from __future__ import annotations
 
+import contextlib
 import logging
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -91,6 +93,21 @@ def make_loss_fn(cfg: TVAEConfig) -> LossFn:
     return loss_fn
 
 
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run with ``n`` torch CPU threads (0: leave as is), then restore the old count.
+
+    On a small shared CPU two threads per process oversubscribe the cores; a T-VAE step
+    measured 10x slower with 2 threads than with 1 while other jobs ran."""
+    old = torch.get_num_threads()
+    if n:
+        torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
 def _val_indices(store: SampleStore) -> list[int]:
     idx = store.indices("val").tolist()
     if not idx:
@@ -106,6 +123,11 @@ def plot_indices(store: SampleStore, indices: list[int], count: int) -> list[int
 
 def train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     """Train (or resume) the T-VAE on the train split; returns the val metrics."""
+    with torch_threads(params.tvae.num_threads):
+        return _train_tvae(store_path, out, params)
+
+
+def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     store, out, cfg = open_store(store_path), Path(out), params.tvae
     val = _val_indices(store)
     data = TopoDataset(store, cfg.max_vertices, params.data.use_synthetic)
@@ -132,7 +154,7 @@ def train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict[
         return {}
     model = result.model
     if result.steps_per_s:
-        log.warning("train-tvae: %.3f train steps/s", result.steps_per_s)
+        log.info("train-tvae: %.3f train steps/s", result.steps_per_s)
     results = evaluate_meshes(model, store, val, params)
     metrics = mean_scores(results)
     write_json(out / METRICS_FILE, metrics)
@@ -170,7 +192,8 @@ def eval_tvae(
     split: str | None = None,
 ) -> dict[str, Any]:
     """`evaluate_tvae` of a saved checkpoint on any store; the means are written to ``out``."""
-    metrics = evaluate_tvae(load_tvae(checkpoint), store_path, params, split)
+    with torch_threads(params.tvae.num_threads):
+        metrics = evaluate_tvae(load_tvae(checkpoint), store_path, params, split)
     write_json(out, metrics)
     return metrics
 

@@ -35,7 +35,7 @@ def reconstruction_png(results: Sequence[MeshResult], res: int, dpi: int = 80) -
     rows = max(1, -(-len(results) // COLUMNS))
     fig = Figure(figsize=(3.2 * COLUMNS, 3.4 * rows))
     FigureCanvasAgg(fig)
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.92, wspace=0.0, hspace=0.15)
+    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.86, wspace=0.0, hspace=0.15)
     for k, r in enumerate(results):
         ax = fig.add_subplot(rows, COLUMNS, k + 1, projection="3d")
         for name, cells in _split(r.pred_cells, r.gt_cells).items():
