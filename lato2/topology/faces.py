@@ -43,16 +43,19 @@ def recover_candidates(
     cands = Candidates.from_blocks(blocks)
     slots = corner_slots(g, strong, cands)
     ok = (slots.strong_a >= 0) & (slots.strong_b >= 0)
-    pairs = np.sort(np.stack([slots.strong_a[ok], slots.strong_b[ok]], 1), 1)
-    corners = np.unique(pairs, axis=0) if len(pairs) else pairs
+    lo = np.minimum(slots.strong_a[ok], slots.strong_b[ok])
+    hi = np.maximum(slots.strong_a[ok], slots.strong_b[ok])
+    key = np.unique(lo * len(strong.src) + hi)
+    corners = np.stack([key // len(strong.src), key % len(strong.src)], 1)
     normal, rot = None, None
     base = base_score(x, g, cands, slots)
-    for _ in range(1 + cfg.refine_passes):
+    for i in range(1 + cfg.refine_passes):
+        if i:
+            normal = corner_normals(chosen, x)
         rot = build_rotation(x, strong, corners, normal, rot)
         sc = score(g, rot, cands, slots, base)
         tiers = np.unique(sc.wedge_frac)[::-1]
         chosen = orient(cands.subset(select(sc, g.num_edges, cfg.min_wedge_fraction, tiers)), x)
-        normal = corner_normals(chosen, x)
     tri_mesh = is_triangle_mesh(chosen, cfg.triangle_mesh_quad_share)
     chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
     return drop_holes(chosen, g.num_vertices) if tri_mesh else chosen

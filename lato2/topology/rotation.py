@@ -22,6 +22,7 @@ class Rotation:
     succ: np.ndarray  # [2E] int64
     pred: np.ndarray  # [2E] int64
     normal: np.ndarray  # [V,3] float64, unit, arbitrary sign
+    settled: np.ndarray  # [V] bool: no other normal can order this vertex better
 
 
 def unit(x: np.ndarray) -> np.ndarray:
@@ -36,13 +37,10 @@ def _candidate_normals(g: Graph, u: np.ndarray) -> list[np.ndarray]:
     v = g.num_vertices
     deg = np.maximum(g.degree, 1).astype(np.float64)
     mean = np.stack([np.bincount(g.src, u[:, k], v) for k in range(3)], 1) / deg[:, None]
-    outer = u[:, :, None] * u[:, None, :]
-    cov = (
-        np.stack(
-            [np.bincount(g.src, outer[:, i, j], v) for i in range(3) for j in range(3)], 1
-        ).reshape(v, 3, 3)
-        / deg[:, None, None]
-    )
+    cov = np.empty((v, 3, 3))
+    for i in range(3):
+        for j in range(i, 3):
+            cov[:, i, j] = cov[:, j, i] = np.bincount(g.src, u[:, i] * u[:, j], v) / deg
     cov -= mean[:, :, None] * mean[:, None, :]
     _, vecs = np.linalg.eigh(cov)
     pca = vecs[:, :, 0]
@@ -107,10 +105,10 @@ def build_rotation(
     faces found so far; zero rows are ignored). Per vertex the winner is the one whose wedges
     are most often corners of a candidate cycle (``corners``: unique slot pairs ``[C,2]``),
     ties broken by the largest smallest angular gap between projected neighbours. With
-    ``prev`` only its normals and ``normal`` compete (a cheap refinement pass). A vertex
-    leaves the competition once every one of its wedges is a corner (nothing can beat that)
-    or when it has at most three neighbours (every order is then equally good), so the later
-    candidates are only tried on the few hard vertices.
+    ``prev`` only its normals and ``normal`` compete, on the vertices ``prev`` left
+    unsettled (a cheap refinement pass). A vertex settles once every one of its wedges is a
+    corner (nothing can beat that) or when it has at most three neighbours (every order is
+    then equally good), so the later candidates are only tried on the few hard vertices.
     """
     x = np.asarray(vertices, dtype=np.float64)
     u = unit(x[g.nbr] - x[g.src])
@@ -126,9 +124,13 @@ def build_rotation(
     deg = g.degree
     wedges = np.where(deg >= 3, deg, np.minimum(deg, 1))
     best = np.full(nv, -np.inf)
-    chosen = np.zeros((nv, 3))
-    succ = np.arange(ns)
-    todo = np.flatnonzero(deg > 0)
+    if prev is None:
+        chosen, succ, todo = np.zeros((nv, 3)), np.arange(ns), np.flatnonzero(deg > 0)
+    else:
+        chosen, succ = prev.normal.copy(), prev.succ.copy()
+        todo = np.flatnonzero(~prev.settled & (deg > 0))
+    settled = np.ones(nv, bool)
+    settled[todo] = False
     loc = np.full(ns, -1, np.int64)
     for cand in cands:
         if not len(todo):
@@ -150,10 +152,11 @@ def build_rotation(
         succ[idx[take]] = idx[succ_l[take]]
         loc[idx] = -1
         done = (np.floor(best[todo]) >= wedges[todo]) | (deg[todo] <= 3)
+        settled[todo[done]] = True
         todo = todo[~done]
     pred = np.empty_like(succ)
     pred[succ] = np.arange(ns)
-    return Rotation(succ, pred, chosen)
+    return Rotation(succ, pred, chosen, settled)
 
 
 def is_wedge(rot: Rotation, slot_a: np.ndarray, slot_b: np.ndarray) -> np.ndarray:
