@@ -63,3 +63,76 @@ stages:
       - build/samples/manifest.csv
     metrics:
       - build/samples/summary.json
+
+  train-vvae:
+    cmd: lato2 train-vvae --store build/samples --out build/vvae --params params.yaml
+    deps:
+      - build/samples/shards
+      - build/samples/index.json
+      - lato2/models
+      - lato2/sparse
+      - lato2/vvae
+      - lato2/train
+      - lato2/metrics
+      - lato2/data
+      - lato2/config/vvae.py
+      - lato2/config/data.py
+      - lato2/config/train.py
+      - pipeline/vvae.py
+    params:
+      - seed
+      - grid
+      - vvae
+      - data
+    outs:
+      - build/vvae/model.json
+      - build/vvae/model.safetensors
+      - build/vvae/val_vertices.png
+      - build/vvae/checkpoints:
+          persist: true
+          cache: false
+      - build/vvae/live:
+          persist: true
+          cache: false
+    metrics:
+      - build/vvae/metrics.json
+    plots:
+      - build/vvae/live/plots/metrics:
+          x: step
+
+  train-tvae:
+    cmd: lato2 train-tvae --store build/samples --out build/tvae --params params.yaml
+    deps:
+      - build/samples/shards
+      - build/samples/index.json
+      - lato2/models
+      - lato2/topology
+      - lato2/train
+      - lato2/metrics
+      - lato2/data
+      - lato2/config/tvae.py
+      - lato2/config/topo.py
+      - lato2/config/data.py
+      - lato2/config/train.py
+      - pipeline/tvae.py
+    params:
+      - seed
+      - tvae
+      - topo
+      - metrics
+      - data
+    outs:
+      - build/tvae/model.json
+      - build/tvae/model.safetensors
+      - build/tvae/val_wireframes.png
+      - build/tvae/checkpoints:
+          persist: true
+          cache: false
+      - build/tvae/live:
+          persist: true
+          cache: false
+    metrics:
+      - build/tvae/metrics.json
+    plots:
+      - build/tvae/live/plots/metrics:
+          x: step

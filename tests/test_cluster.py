@@ -86,3 +86,26 @@ def test_coords_offsets_and_order_describe_the_clustered_vertices() -> None:
 def test_empty_mesh_is_an_error() -> None:
     with pytest.raises(ValueError, match="no vertices"):
         cluster_vertices(PolyMesh.from_polygons(np.zeros((0, 3)), []), RES)
+
+
+def test_polygon_folded_onto_itself_is_split_into_simple_loops() -> None:
+    """Clustering can turn a hexagon into ``a b c d b e``: keep its simple loops only."""
+    from lato2.data.cluster import _simple_loops
+
+    assert _simple_loops([0, 1, 2, 3, 1, 4]) == [[1, 2, 3], [0, 1, 4]]
+    assert _simple_loops([0, 1, 2, 1]) == []  # a b c b: no face left
+    assert _simple_loops([0, 1, 2, 3]) == [[0, 1, 2, 3]]
+
+
+def test_cluster_never_outputs_a_polygon_with_a_repeated_corner() -> None:
+    from lato2.data.cluster import cluster_vertices
+    from lato2.mesh.polymesh import PolyMesh
+
+    # a hexagon whose vertices 1 and 4 fall into one fine voxel -> a b c d b e
+    ang = np.linspace(0, 2 * np.pi, 7)[:-1]
+    v = np.stack([0.4 * np.cos(ang), 0.4 * np.sin(ang), np.zeros(6)], axis=1)
+    v[4] = v[1] + 1e-4
+    out = cluster_vertices(PolyMesh.from_polygons(v, [[0, 1, 2, 3, 4, 5]]), 64).mesh
+    for poly in out.polygons():
+        assert len(set(poly.tolist())) == len(poly)
+    assert sorted(len(p) for p in out.polygons()) == [3, 3]

@@ -56,11 +56,53 @@ def _first_of_each_vertex_set(pairs: np.ndarray, num_faces: int) -> np.ndarray:
     return keep
 
 
+def _simple_loops(corners: list[int]) -> list[list[int]]:
+    """Split a polygon that revisits a vertex (``a b c d b e``) into its simple loops
+    (``b c d`` and ``a b e``); loops of fewer than 3 corners are dropped."""
+    loops: list[list[int]] = []
+    path: list[int] = []
+    for v in corners:
+        if v in path:
+            k = path.index(v)
+            loops.append(path[k:])
+            path = path[: k + 1]
+        else:
+            path.append(v)
+    loops.append(path)
+    return [loop for loop in loops if len(loop) >= 3]
+
+
+def _split_non_simple(
+    face_index: np.ndarray, sizes: np.ndarray, nv: int
+) -> tuple[np.ndarray, np.ndarray, int]:
+    """Replace every polygon that repeats a corner by its simple loops, in place of it.
+
+    Clustering can fold a polygon onto itself (``a b c b``); such a polygon has no
+    well-defined interior, and its edge cycle is not a face the T-VAE could recover.
+    Returns the new (face_index, sizes) and how many polygons were split or dropped.
+    """
+    distinct = np.bincount(_distinct_corners(face_index, sizes, nv)[:, 0], minlength=len(sizes))
+    bad = np.flatnonzero(distinct < sizes)
+    if not bad.size:
+        return face_index, sizes, 0
+    polys = np.split(face_index, np.cumsum(sizes)[:-1])
+    out: list[np.ndarray] = []
+    for i, p in enumerate(polys):
+        if distinct[i] < sizes[i]:
+            out.extend(np.asarray(loop, np.int64) for loop in _simple_loops(p.tolist()))
+        else:
+            out.append(p)
+    new_sizes = np.array([len(p) for p in out], dtype=sizes.dtype)
+    new_index = np.concatenate(out) if out else face_index[:0]
+    return new_index, new_sizes, int(bad.size)
+
+
 def cluster_vertices(mesh: PolyMesh, res: int) -> ClusteredMesh:
     """Merge the vertices of each fine voxel at their mean and clean the polygons up.
 
     Order of cleanup (as the release): remap corners, drop repeated consecutive corners,
-    drop polygons with < 3 distinct corners, drop duplicate polygons (same vertex set, the
+    split polygons that still revisit a vertex into their simple loops, drop polygons with
+    < 3 distinct corners, drop duplicate polygons (same vertex set, the
     first one is kept), drop unreferenced vertices. Surviving polygons keep their order.
     """
     if mesh.num_vertices == 0:
@@ -88,11 +130,12 @@ def cluster_vertices(mesh: PolyMesh, res: int) -> ClusteredMesh:
         poly = np.repeat(np.arange(len(sizes)), sizes)
         fi = fi[keep_corner]
         sizes = np.bincount(poly[keep_corner], minlength=len(sizes))
+        fi, sizes, num_split = _split_non_simple(fi, sizes, len(keys))
         pairs = _distinct_corners(fi, sizes, len(keys))
         distinct = np.bincount(pairs[:, 0], minlength=len(sizes))
         keep_face = (distinct >= 3) & _first_of_each_vertex_set(pairs, len(sizes))
         fi = fi[np.repeat(keep_face, sizes)]
-        num_dropped = int(len(sizes) - keep_face.sum())
+        num_dropped = int(len(sizes) - keep_face.sum()) + num_split
         sizes = sizes[keep_face]
     else:
         num_dropped = 0

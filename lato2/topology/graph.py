@@ -52,6 +52,13 @@ class Graph:
         s = self.slot(a, b)
         return np.where(s >= 0, self.slot_edge[np.maximum(s, 0)], -1)
 
+    def star(self, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Slots of ``verts`` (grouped per vertex, in order) and their local CSR pointer."""
+        deg = self.degree[verts]
+        ptr = np.r_[0, np.cumsum(deg)].astype(np.int64)
+        local = np.arange(ptr[-1]) - np.repeat(ptr[:-1], deg)
+        return np.repeat(self.indptr[:-1][verts], deg) + local, ptr
+
     def subgraph(self, keep: np.ndarray) -> Graph:
         """The graph on the same vertices with only the edges where ``keep`` is true."""
         return build_graph(self.num_vertices, self.edges[keep], self.prob[keep])

@@ -57,14 +57,6 @@ def tangent_angles(u: np.ndarray, src: np.ndarray, normal: np.ndarray) -> np.nda
     return np.arctan2(np.einsum("ij,ij->i", u, e2[src]), np.einsum("ij,ij->i", u, e1[src]))
 
 
-def _star(g: Graph, verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Slots of ``verts`` (grouped per vertex, in order) and the local CSR pointer."""
-    deg = g.degree[verts]
-    ptr = np.r_[0, np.cumsum(deg)].astype(np.int64)
-    local = np.arange(ptr[-1]) - np.repeat(ptr[:-1], deg)
-    return np.repeat(g.indptr[verts], deg) + local, ptr
-
-
 def _sort_star(ang: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Successor (local index) of each slot in angular order within its vertex group, and the
     smallest angular gap per group."""
@@ -135,7 +127,7 @@ def build_rotation(
     for cand in cands:
         if not len(todo):
             break
-        idx, ptr = _star(g, todo)
+        idx, ptr = g.star(todo)
         loc[idx] = np.arange(len(idx))
         succ_l, gap = _sort_star(tangent_angles(u[idx], g.src[idx], cand), ptr)
         ca, cb = loc[corners[:, 0]], loc[corners[:, 1]]
