@@ -14,3 +14,36 @@ ingest:
 synth:
   count: 100000
   workers: 32
+# V-VAE: width 512, 8 heads, 32 latent channels (paper); depths and channels are ours, chosen
+# to give ~316M trainable parameters against the paper's ~320M (tests/test_config.py).
+vvae:
+  point_width: 128
+  enc_base_channels: 64
+  enc_max_channels: 512
+  enc_blocks: 3
+  width: 512
+  heads: 8
+  enc_depth: 24
+  dec_depth: 24
+  attention: window
+  window: 8
+  latent_channels: 32
+  dec_base_channels: 64
+  dec_max_channels: 512
+  dec_blocks: 3
+  cross_heads: 8
+  train:
+    lr: 1.0e-4
+# T-VAE: 1024 bins, Fourier width 768, d_z 16 (paper); width/heads/decoder depth are ours,
+# giving ~178.5M trainable parameters against the paper's ~180M.
+tvae:
+  bins: 1024
+  fourier_width: 768
+  width: 1024
+  heads: 16
+  enc_depth: 8
+  dec_depth: 6
+  latent_dim: 16
+  edge_hidden: 256
+  train:
+    lr: 1.0e-4

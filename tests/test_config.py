@@ -95,3 +95,19 @@ def test_paper_profile_is_valid_and_paper_sized() -> None:
     _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
     assert p.sample.num_points == 819_200
     assert p.grid.fine_res == 1024 and p.grid.latent_res == 64
+
+
+def test_paper_profile_gives_the_papers_parameter_counts() -> None:
+    """Built from profiles/paper.yaml itself: V-VAE ~320M, T-VAE ~180M (within 20%)."""
+    import torch
+
+    from lato2.models.tvae import TVAE
+    from lato2.models.vvae import VVAE
+
+    _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
+    with torch.device("meta"):
+        vvae = VVAE(p.vvae, p.grid.fine_res, p.grid.latent_res)
+        tvae = TVAE(p.tvae)
+    for model, paper in ((vvae, 320e6), (tvae, 180e6)):
+        n = sum(q.numel() for q in model.parameters() if q.requires_grad)
+        assert abs(n - paper) <= 0.2 * paper, (type(model).__name__, n)

@@ -23,22 +23,30 @@ from lato2.topology.select import Candidates, nonplanarity
 SPREAD_STEPS = 4  # rings over which a wound normal spreads to vertices without faces
 
 
-def wound_normals(x: np.ndarray, g: Graph, faces: Candidates) -> np.ndarray:
-    """[V,3] unit normal of the wound faces at each vertex; at a vertex without faces the sum
-    over its neighbours (up to ``SPREAD_STEPS`` rings away), else zero."""
-    n = unit(corner_normals(faces, x))
+def wound_normals(x: np.ndarray, g: Graph, faces: Candidates, verts: np.ndarray) -> np.ndarray:
+    """[len(verts),3] unit normal of the wound faces at ``verts``; at a vertex without faces
+    the sum over its neighbours' (spread up to ``SPREAD_STEPS`` rings), else zero."""
+    near = np.zeros(g.num_vertices, bool)
+    near[verts] = True
+    rings = [verts]
     for _ in range(SPREAD_STEPS):
-        empty = ~n.any(1)
-        if not empty.any():
-            break
-        near = np.stack([np.bincount(g.src, n[g.nbr, k], g.num_vertices) for k in range(3)], 1)
-        n[empty] = unit(near[empty])
-    return n
+        nb = np.unique(g.nbr[g.star(rings[-1])[0]])
+        rings.append(nb[~near[nb]])
+        near[rings[-1]] = True
+    n = unit(corner_normals(faces, x, near))
+    for ring in rings[-2::-1]:  # outermost first: each ring borrows from the one beyond
+        empty = ring[~n[ring].any(1)]
+        if len(empty):
+            idx, ptr = g.star(empty)
+            grp = np.repeat(np.arange(len(empty)), np.diff(ptr))
+            sums = np.stack([np.bincount(grp, n[g.nbr[idx], k], len(empty)) for k in range(3)])
+            n[empty] = unit(sums.T)
+    return n[verts]
 
 
 def _chain_tails(link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Last slot reached from each slot along ``link`` (-1 = none), by pointer doubling; and
-    whether it was reached (False inside a closed fan)."""
+    """Last index reached from each index along ``link`` (-1 = none), by pointer doubling;
+    and whether it was reached (False inside a closed fan)."""
     idx = np.arange(len(link))
     ptr = np.where(link >= 0, link, idx)
     for _ in range(64):
@@ -53,41 +61,61 @@ def gap_successor(x: np.ndarray, g: Graph, faces: Candidates) -> tuple[np.ndarra
     """[2E] for each slot ``v -> u`` whose half-edge ``u -> v`` is free: the slot ``w -> v``
     of the next free half-edge ``v -> w`` of the same missing face; -1 elsewhere or where the
     faces at ``v`` are not an edge-manifold, consistently wound fan set. And [2E] bool: that
-    step is sure (``v`` has a single gap, so no angular order was needed)."""
+    step is sure (``v`` has a single gap, so no angular order was needed). Only the end
+    points of edges with fewer than two faces can have gaps, so only they are looked at."""
     ns = len(g.src)
     out = np.full(ns, -1, np.int64)
     sure = np.zeros(ns, bool)
-    if ns == 0:
+    if ns == 0 or not len(faces):
         return out, sure
     prv, nxt = faces.neighbours()
-    sp, sq = g.slot(faces.verts, prv), g.slot(faces.verts, nxt)
+    eid = g.edge_id(faces.verts, nxt)
+    use = np.bincount(eid[eid >= 0], minlength=g.num_edges)
+    active = np.zeros(g.num_vertices, bool)
+    active[g.edges[use < 2].reshape(-1)] = True
+    at = np.flatnonzero(active[faces.verts])
+    v = faces.verts[at]
+    sp, sq = g.slot(v, prv[at]), g.slot(v, nxt[at])
     ok = (sp >= 0) & (sq >= 0)
     sp, sq = sp[ok], sq[ok]
     # a face with corner (p, v, q) fills the wedge from q counter-clockwise to p
     link = np.full(ns, -1, np.int64)
     link[sq] = sp
-    bad_slot = (np.bincount(sq, minlength=ns) > 1) | (np.bincount(sp, minlength=ns) > 1)
-    bad = np.bincount(g.src, bad_slot, g.num_vertices) > 0
+    bad = np.zeros(g.num_vertices, bool)  # a slot in two wedges: not an edge-manifold fan
+    bad[g.src[np.flatnonzero(np.bincount(sq, minlength=ns) > 1)]] = True
+    bad[g.src[np.flatnonzero(np.bincount(sp, minlength=ns) > 1)]] = True
     has_in = np.zeros(ns, bool)
     has_in[sp] = True
-    tail, reached = _chain_tails(link)
-    normal = wound_normals(x, g, faces)
-    head = np.flatnonzero(~has_in & reached & ~bad[g.src] & normal[g.src].any(1))
-    v = g.src[head]
-    u = unit(x[g.nbr[head]] - x[v])
-    ang = tangent_angles(u, v, normal)
+    idx, _ = g.star(np.flatnonzero(active & ~bad))
+    loc = np.full(ns, -1, np.int64)
+    loc[idx] = np.arange(len(idx))
+    lk = link[idx]
+    tail_l, reached = _chain_tails(np.where(lk >= 0, loc[np.maximum(lk, 0)], -1))
+    keep = ~has_in[idx] & reached
+    head, tail = idx[keep], idx[tail_l[keep]]
     if not len(head):
         return out, sure
+    v = g.src[head]
+    count = np.bincount(v, minlength=g.num_vertices)
+    multi = np.flatnonzero(count > 1)
+    ang = np.zeros(len(head))
+    if len(multi):  # only vertices with several gaps need an angular order
+        normal = np.zeros((g.num_vertices, 3))
+        normal[multi] = wound_normals(x, g, faces, multi)
+        m = count[v] > 1
+        ang[m] = tangent_angles(unit(x[g.nbr[head[m]]] - x[v[m]]), v[m], normal)
+        drop = m & ~normal[v].any(1)
+        head, tail, v, ang = head[~drop], tail[~drop], v[~drop], ang[~drop]
     order = np.lexsort((ang, v))
-    head, v = head[order], v[order]
+    head, tail, v = head[order], tail[order], v[order]
     start = np.flatnonzero(np.r_[True, v[1:] != v[:-1]])
-    count = np.diff(np.r_[start, len(v)])
+    cnt = np.diff(np.r_[start, len(v)])
     pos = np.arange(len(v))
-    first, last = np.repeat(start, count), np.repeat(start + count - 1, count)
+    first, last = np.repeat(start, cnt), np.repeat(start + cnt - 1, cnt)
     before = np.where(pos > first, pos - 1, last)  # the fan clockwise before, cyclically
-    w_slot = tail[head[before]]
+    w_slot = tail[before]
     out[head] = g.slot(g.nbr[w_slot], g.src[w_slot])
-    sure[head] = np.repeat(count == 1, count)
+    sure[head] = np.repeat(cnt == 1, cnt)
     return out, sure
 
 

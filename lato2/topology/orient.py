@@ -154,15 +154,20 @@ def _corner_normal(c: Candidates, x: np.ndarray, idx: np.ndarray | None = None) 
     return unit(np.cross(p - x[prv], x[nxt] - p))
 
 
-def corner_normals(c: Candidates, vertices: np.ndarray) -> np.ndarray:
-    """[V,3] sum of the unit corner normals of the (oriented) faces at each vertex; zero at a
-    vertex without faces. On a sharp corner this is the direction the faces open towards,
-    which a normal fitted to the neighbour positions alone often misses."""
+def corner_normals(
+    c: Candidates, vertices: np.ndarray, at: np.ndarray | None = None
+) -> np.ndarray:
+    """[V,3] sum of the unit corner normals of the (oriented) faces at each vertex (only at
+    the vertices where the [V] mask ``at`` holds, if given); zero at a vertex without faces.
+    On a sharp corner this is the direction the faces open towards, which a normal fitted to
+    the neighbour positions alone often misses."""
     x = np.asarray(vertices, dtype=np.float64)
     out = np.zeros_like(x)
     if not len(c):
         return out
-    n = _corner_normal(c, x)
+    idx = None if at is None else np.flatnonzero(at[c.verts])
+    n = _corner_normal(c, x, idx)
+    v = c.verts if idx is None else c.verts[idx]
     for k in range(3):
-        out[:, k] = np.bincount(c.verts, n[:, k], len(x))
+        out[:, k] = np.bincount(v, n[:, k], len(x))
     return out
