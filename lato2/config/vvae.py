@@ -51,6 +51,9 @@ class VVAEConfig(Section):
     dec_blocks: int = Field(1, ge=0)  # residual conv blocks per level
     cross_heads: int = Field(4, ge=1)
     prune_threshold: float = Field(0.5, gt=0, lt=1)
+    # initial keep probability of every prune head (focal-loss prior): a fresh decoder then
+    # prunes almost everything instead of keeping every child
+    prune_prior: float = Field(0.01, gt=0, lt=1)
     # ablations (paper Table 4)
     offset_head: bool = True  # False: vertices at fine voxel centres
     vdf_downsample: bool = True  # False: pool points straight into the latent grid
@@ -61,6 +64,9 @@ class VVAEConfig(Section):
     kl_weight: float = Field(1e-6, ge=0)
     # sparse backend (lato2.sparse): the pure-torch one runs everywhere
     backend: Literal["torch", "spconv"] = "torch"
+    # points per mesh fed to the encoder at each training step (a fresh random subset every
+    # step; 0 = all stored points); evaluation always uses all of them
+    train_points: int = Field(4096, ge=0)
     # stage
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the Figure 6a style PNG
     train: TrainConfig = _VVAE_TRAIN

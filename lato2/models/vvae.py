@@ -142,6 +142,9 @@ class VVAE(nn.Module):
             for k in reversed(range(steps))
         )
         self.offset_head = Head(c.dec_channels(0), 3) if c.offset_head else None
+        prior_logit = math.log(c.prune_prior / (1.0 - c.prune_prior))
+        for head in (self.latent_head, *(up.head for up in self.ups)):
+            nn.init.constant_(head.mlp.fc2.bias, prior_logit)
 
     # ------------------------------------------------------------------ encoder
     def encode(

@@ -13,12 +13,14 @@ orbit is followed for at most ``max_sides`` steps at once.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from lato2.topology.graph import Graph
 from lato2.topology.orient import corner_normals
 from lato2.topology.rotation import tangent_angles, unit
-from lato2.topology.select import Candidates, nonplanarity
+from lato2.topology.select import Candidates, nonplanarity, polygon_normals
 
 SPREAD_STEPS = 4  # rings over which a wound normal spreads to vertices without faces
 
@@ -57,17 +59,28 @@ def _chain_tails(link: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ptr, link[ptr] < 0
 
 
-def gap_successor(x: np.ndarray, g: Graph, faces: Candidates) -> tuple[np.ndarray, np.ndarray]:
-    """[2E] for each slot ``v -> u`` whose half-edge ``u -> v`` is free: the slot ``w -> v``
-    of the next free half-edge ``v -> w`` of the same missing face; -1 elsewhere or where the
-    faces at ``v`` are not an edge-manifold, consistently wound fan set. And [2E] bool: that
-    step is sure (``v`` has a single gap, so no angular order was needed). Only the end
-    points of edges with fewer than two faces can have gaps, so only they are looked at."""
+@dataclass(frozen=True)
+class Gaps:
+    """Per slot ``v -> u`` whose half-edge ``u -> v`` is free (else -1 / False): ``step``, the
+    slot ``w -> v`` of the next free half-edge ``v -> w`` of the same missing face; ``sure``,
+    that ``v`` has a single gap, so no angular order was needed; ``across``, the face on the
+    other side of the edge (the one walking ``v -> u``)."""
+
+    step: np.ndarray  # [2E] int64
+    sure: np.ndarray  # [2E] bool
+    across: np.ndarray  # [2E] int64
+
+
+def find_gaps(x: np.ndarray, g: Graph, faces: Candidates) -> Gaps:
+    """The gaps the wound ``faces`` leave (see ``Gaps``); none at a vertex whose faces are not
+    an edge-manifold, consistently wound fan set. Only the end points of edges with fewer than
+    two faces can have gaps, so only they are looked at."""
     ns = len(g.src)
     out = np.full(ns, -1, np.int64)
     sure = np.zeros(ns, bool)
+    across = np.full(ns, -1, np.int64)
     if ns == 0 or not len(faces):
-        return out, sure
+        return Gaps(out, sure, across)
     prv, nxt = faces.neighbours()
     eid = g.edge_id(faces.verts, nxt)
     use = np.bincount(eid[eid >= 0], minlength=g.num_edges)
@@ -78,6 +91,7 @@ def gap_successor(x: np.ndarray, g: Graph, faces: Candidates) -> tuple[np.ndarra
     sp, sq = g.slot(v, prv[at]), g.slot(v, nxt[at])
     ok = (sp >= 0) & (sq >= 0)
     sp, sq = sp[ok], sq[ok]
+    across[sq] = np.repeat(np.arange(len(faces)), faces.size)[at[ok]]
     # a face with corner (p, v, q) fills the wedge from q counter-clockwise to p
     link = np.full(ns, -1, np.int64)
     link[sq] = sp
@@ -94,7 +108,7 @@ def gap_successor(x: np.ndarray, g: Graph, faces: Candidates) -> tuple[np.ndarra
     keep = ~has_in[idx] & reached
     head, tail = idx[keep], idx[tail_l[keep]]
     if not len(head):
-        return out, sure
+        return Gaps(out, sure, across)
     v = g.src[head]
     count = np.bincount(v, minlength=g.num_vertices)
     multi = np.flatnonzero(count > 1)
@@ -116,7 +130,7 @@ def gap_successor(x: np.ndarray, g: Graph, faces: Candidates) -> tuple[np.ndarra
     w_slot = tail[before]
     out[head] = g.slot(g.nbr[w_slot], g.src[w_slot])
     sure[head] = np.repeat(cnt == 1, cnt)
-    return out, sure
+    return Gaps(out, sure, across)
 
 
 def free_orbits(
@@ -126,11 +140,15 @@ def free_orbits(
     max_sides: int,
     max_nonplanarity: float,
     min_sides: int = 3,
+    fold_cos: float = -0.5,
 ) -> tuple[Candidates, np.ndarray]:
     """Orbits of ``min_sides``..``max_sides`` free half-edges of ``g`` that are simple cycles
     with non-planarity at most ``max_nonplanarity``, wound like the faces around them; and
-    whether each was traced through single-gap vertices only (sure)."""
-    step, sure = gap_successor(x, g, faces)
+    whether each was traced through single-gap vertices only (sure). An orbit whose normal
+    opposes its neighbour faces' (mean cosine below ``fold_cos``) would fold over them: it
+    is the rim of an open patch (a boundary), not a face."""
+    gaps = find_gaps(x, g, faces)
+    step, sure = gaps.step, gaps.sure
     start = np.flatnonzero(step >= 0)
     if max_sides < min_sides or not len(start):
         return Candidates.from_blocks([]), np.zeros(0, bool)
@@ -145,7 +163,7 @@ def free_orbits(
     inside = col < length[:, None]
     ok = (length >= min_sides) & (np.where(inside, w, len(step)) >= start[:, None]).all(1)
     all_sure = np.where(inside, sure[np.maximum(w, 0)], True).all(1)
-    blocks, sure_blocks = [], []
+    blocks, sure_blocks, across_blocks = [], [], []
     for k in np.unique(length[ok]):
         pick = ok & (length == k)
         rows = g.src[w[pick, :k]]
@@ -153,7 +171,19 @@ def free_orbits(
         simple = (srt[:, 1:] != srt[:, :-1]).all(1)
         blocks.append(rows[simple])
         sure_blocks.append(all_sure[pick][simple])
+        across_blocks.append(gaps.across[w[pick, :k][simple]].reshape(-1))
     c = Candidates.from_blocks(blocks)
-    flat = nonplanarity(x, c) <= max_nonplanarity
-    sure_c = np.concatenate(sure_blocks) if sure_blocks else np.zeros(0, bool)
-    return c.subset(np.flatnonzero(flat)), sure_c[flat]
+    if not len(c):
+        return c, np.zeros(0, bool)
+    nb = np.concatenate(across_blocks)  # the face across each orbit edge, in corner order
+    has = nb >= 0
+    fid = np.repeat(np.arange(len(c)), c.size)
+    used, inv = np.unique(nb[has], return_inverse=True)
+    cos = np.einsum(
+        "ij,ij->i", polygon_normals(x, c)[fid[has]], polygon_normals(x, faces.subset(used))[inv]
+    )
+    cnt = np.bincount(fid[has], minlength=len(c))
+    mean_cos = np.bincount(fid[has], cos, len(c)) / np.maximum(cnt, 1)
+    good = (nonplanarity(x, c) <= max_nonplanarity) & ((cnt == 0) | (mean_cos >= fold_cos))
+    sure_c = np.concatenate(sure_blocks)
+    return c.subset(np.flatnonzero(good)), sure_c[good]

@@ -110,6 +110,17 @@ def _nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
     return np.sqrt(np.maximum(w[:, 0], 0) / c.size / np.maximum(elen2, 1e-30))
 
 
+def polygon_normals(x: np.ndarray, c: Candidates) -> np.ndarray:
+    """[N,3] unit Newell normal of each cycle, by its winding (zero where degenerate)."""
+    n = len(c)
+    _, nxt = c.neighbours()
+    cr = np.cross(x[c.verts], x[nxt])
+    fid = np.repeat(np.arange(n), c.size)
+    s = np.stack([np.bincount(fid, cr[:, k], n) for k in range(3)], 1)
+    norm = np.linalg.norm(s, axis=1, keepdims=True)
+    return s / np.where(norm > 0, norm, 1.0)
+
+
 @dataclass(frozen=True)
 class CornerSlots:
     """CSR slots of each corner's two edges (v -> previous, v -> next), in the full graph and
