@@ -2,19 +2,23 @@
 the speed ratio against a release-style networkx clique + chordless-cycle search, measured in
 the same run (on the ~10K-edge bunny graph: networkx needs minutes there already).
 
-    python bench/bench_faces.py [--table] [--sides 12] [--folder DIR ...]
+    python bench/bench_faces.py [--table] [--sides N] [--folder DIR ...]
 
+``--sides`` defaults to the pipeline's ``topo.max_face_sides``. The machine's load average is
+printed with every timing (the bar is measured on a shared machine).
 Last line: ``speedup_vs_networkx: X.XX``.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 
+from lato2.config.topo import TopoConfig
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology import recover_faces
 from lato2.topology.evaluate import face_scores
@@ -48,6 +52,10 @@ def big_graph() -> tuple[np.ndarray, np.ndarray]:
     return v, PolyMesh.from_triangles(v, f).edges()
 
 
+def _load() -> str:
+    return "load average " + " ".join(f"{a:.2f}" for a in os.getloadavg())
+
+
 def table(folders: list[Path], sides: int) -> None:
     for folder in folders:
         rows = []
@@ -70,7 +78,8 @@ def table(folders: list[Path], sides: int) -> None:
             print(
                 f"mean over {len(r)} meshes: F1 {r[:, 0].mean():.4f} (min {r[:, 0].min():.4f}); "
                 f"tri {np.nanmean(r[:, 1]):.4f} quad {np.nanmean(r[:, 2]):.4f} "
-                f"ngon {np.nanmean(r[:, 3]):.4f} (class means over meshes that have the class)"
+                f"ngon {np.nanmean(r[:, 3]):.4f} (class means over meshes that have the class); "
+                f"{_load()}"
             )
 
 
@@ -83,33 +92,37 @@ def _best_of(fn, repeats: int) -> tuple[float, object]:
     return best, out
 
 
-def speed() -> float:
-    """Absolute time on the ~100K-edge graph; the networkx ratio on the bunny (~10K edges),
-    because networkx's chordless-cycle search takes minutes already there."""
+def speed(sides: int) -> float:
+    """Absolute time on the ~100K-edge graph (at 4 sides and at ``sides``); the networkx ratio
+    on the bunny (~10K edges), because networkx's chordless-cycle search takes minutes there."""
     v, e = big_graph()
     recover_faces(v, e)  # warm-up
-    t_big, faces = _best_of(lambda: recover_faces(v, e), 3)
     print(f"\n~100K graph: {len(v)} vertices, {len(e)} edges")
-    print(f"recover_faces: {t_big:.3f} s (best of 3), {len(faces)} faces")
+    for k in sorted({4, sides}):
+        t_big, faces = _best_of(lambda k=k: recover_faces(v, e, max_face_sides=k), 3)
+        print(
+            f"recover_faces(max_face_sides={k}): {t_big:.3f} s (best of 3), {len(faces)} faces; "
+            f"{_load()}"
+        )
     m = load_reference(ROOT.parent / "shared/meshes/oded_bunny.obj")
     ev = m.edges()
     t_ours, ours = _best_of(lambda: recover_faces(m.vertices, ev), 3)
     t_nx, ref = _best_of(lambda: networkx_faces(ev), 1)
     print(f"bunny graph: {m.num_vertices} vertices, {len(ev)} edges")
     print(f"recover_faces: {t_ours:.3f} s (best of 3), {len(ours)} faces")
-    print(f"networkx cliques + chordless 4-cycles: {t_nx:.3f} s, {len(ref)} faces")
+    print(f"networkx cliques + chordless 4-cycles: {t_nx:.3f} s, {len(ref)} faces; {_load()}")
     return t_nx / t_ours
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--table", action="store_true", help="print the per-mesh F1 table")
-    ap.add_argument("--sides", type=int, default=12)
+    ap.add_argument("--sides", type=int, default=TopoConfig().max_face_sides)
     ap.add_argument("--folder", type=Path, action="append")
     args = ap.parse_args()
     if args.table:
         table(args.folder or [ROOT / "data/raw", ROOT.parent / "shared/meshes"], args.sides)
-    print(f"speedup_vs_networkx: {speed():.2f}")
+    print(f"speedup_vs_networkx: {speed(args.sides):.2f}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lato2.config.topo import TopoConfig
 from lato2.mesh.obj import load_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sets import canonical_polygon, polygon_prf
@@ -17,7 +18,7 @@ from lato2.topology.reference import load_reference, mesh_files, reference_polyg
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared" / "meshes"
-BAR_SIDES = 12  # n-gons up to 12 sides for the real-mesh bar (they hold 1-10% n-gons)
+BAR_SIDES = TopoConfig().max_face_sides  # the pipeline's setting (the real meshes hold n-gons)
 
 
 def _canon(faces: list[list[int]]) -> set[tuple[int, ...]]:
@@ -119,6 +120,52 @@ def test_each_edge_bounds_at_most_two_faces_on_real_mesh() -> None:
     assert all(len(set(p)) == len(p) for p in got)
 
 
+def _octagonal_prism() -> tuple[np.ndarray, list[list[int]]]:
+    """Bottom octagon, eight side quads, and a top split by one chord into two pentagons: the
+    chord has no small face on either side, and its end points touch only n-gons there."""
+    ang = np.arange(8) * np.pi / 4
+    ring = np.stack([np.cos(ang), np.sin(ang), np.zeros(8)], 1)
+    v = np.vstack([ring, ring + [0.0, 0.0, 1.0]])
+    sides = [[i, (i + 1) % 8, 8 + (i + 1) % 8, 8 + i] for i in range(8)]
+    f = sides + [list(range(7, -1, -1)), [8, 9, 10, 11, 12], [12, 13, 14, 15, 8]]
+    return v, f
+
+
+def _directed_once(faces: list[list[int]]) -> bool:
+    directed = Counter((a, b) for p in faces for a, b in zip(p, p[1:] + p[:1], strict=True))
+    return max(directed.values()) == 1
+
+
+def test_adjacent_ngons_are_recovered_and_wound() -> None:
+    v, f = _octagonal_prism()
+    got = recover_faces(v, _edges(f), max_face_sides=8)
+    assert _canon(got) == _canon(f)
+    assert _directed_once(got)
+    # at the default of 4 sides only the quads come back; the n-gon gaps stay open
+    assert _canon(recover_faces(v, _edges(f))) == _canon(f[:8])
+
+
+def test_rim_of_an_open_patch_stays_open() -> None:
+    # the 8-cycle around a flat 2x2 quad patch is planar and short, but it folds over the
+    # patch: a boundary, not a face
+    v, f = _grid(2, 2)
+    assert _canon(recover_faces(v, _edges(f), max_face_sides=12)) == _canon(f)
+
+
+def test_holes_in_a_triangle_mesh_stay_open() -> None:
+    v, f = _sphere()
+    far = int(np.argmax(v[:, 2]))
+    fan = [i for i, p in enumerate(f) if far in p]  # a pentagon hole
+    a, b = f[int(np.argmin(v[np.array(f)][:, :, 2].max(1)))][:2]
+    pair = [i for i, p in enumerate(f) if a in p and b in p]  # a quad hole
+    holed = [p for i, p in enumerate(f) if i not in fan + pair]
+    got = recover_faces(v, _edges(holed), max_face_sides=12)
+    assert _canon(got) == _canon(holed)  # no polygon over either hole
+    # a quad-dominant mesh keeps such an outline as a face: its neighbours are quads
+    v, q = _cube()
+    assert _canon(recover_faces(v, _edges(q[1:]), max_face_sides=12)) == _canon(q)
+
+
 def test_face_set_is_invariant_to_vertex_permutation() -> None:
     v, f = _sphere()
     cube_v, cube_f = _cube()
@@ -130,6 +177,12 @@ def test_face_set_is_invariant_to_vertex_permutation() -> None:
     got = recover_faces(v, e)
     got_p = recover_faces(v[perm], inv[e])
     assert _canon([[int(perm[i]) for i in p] for p in got_p]) == _canon(got)
+    v, f = _octagonal_prism()
+    e = _edges(f)
+    perm = np.random.default_rng(1).permutation(len(v))
+    inv = np.argsort(perm)
+    got_p = recover_faces(v[perm], inv[e], max_face_sides=8)
+    assert _canon([[int(perm[i]) for i in p] for p in got_p]) == _canon(f)
 
 
 def test_low_probability_chord_does_not_split_a_quad() -> None:

@@ -1,4 +1,5 @@
-"""T-VAE sizes and knobs (paper §3.1 "Topology VAE"). Defaults are a small CPU model;
+"""T-VAE sizes and knobs (paper §3.1 "Topology VAE"). Defaults are the small CPU model of
+params.yaml (tests/test_tvae.py checks they agree);
 `TVAEConfig.paper` gives the paper-scale sizes (about 180M trainable parameters)."""
 
 from __future__ import annotations
@@ -23,29 +24,32 @@ _TVAE_TRAIN = TrainConfig(
 
 class TVAEConfig(Section):
     bins: int = Field(1024, ge=2, le=65536)  # coordinate quantisation per axis (paper 1024)
-    fourier_width: int = Field(96, ge=6)  # sinusoid features, multiple of 6 (paper 768)
-    width: int = Field(128, ge=8)  # transformer width
+    fourier_width: int = Field(48, ge=6)  # sinusoid features, multiple of 6 (paper 768)
+    width: int = Field(64, ge=8)  # transformer width
     heads: int = Field(4, ge=1)
     enc_depth: int = Field(4, ge=1)  # alternating adjacency-masked / full blocks (paper 8)
-    dec_depth: int = Field(4, ge=1)  # unmasked decoder blocks
+    dec_depth: int = Field(2, ge=1)  # unmasked decoder blocks
     mlp_ratio: float = Field(4.0, gt=0)
     latent_dim: int = Field(16, ge=1)  # per-vertex topology latent (paper 16)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
-    edge_hidden: int = Field(256, ge=1)  # edge MLP hidden width (release: 256)
+    edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
+    # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
+    edge_coord_scale: float = Field(32.0, ge=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
     # training candidates (lato2.topology.candidates)
     knn_k: int = Field(16, ge=0)  # hard negatives: nearest non-adjacent vertices per vertex
     num_random_negatives: int = Field(8, ge=0)  # easy negatives: uniform pairs *per vertex*
     kl_weight: float = Field(1e-4, ge=0)
+    neg_weight: float = Field(1.0, gt=0)  # scale of the ASL negative term (see losses.py)
     # inference (lato2.topology.pairs)
     threshold: float = Field(0.5, gt=0, lt=1)  # keep pairs with probability >= threshold
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
     pair_mode: Literal["all", "knn"] = "all"  # all pairs i<j, or kNN candidates
     infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
     # stage (lato2.topology.tvae_stage)
-    max_vertices: int = Field(2048, ge=2)  # bigger meshes are skipped in training, not in eval
+    max_vertices: int = Field(1024, ge=2)  # bigger meshes are skipped in training, not in eval
     recover_max_degree: float = Field(8.0, gt=0)  # denser predicted graphs get no faces
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the wireframe PNG
     num_threads: int = Field(1, ge=0)  # torch CPU threads in the stage; 0 = torch default

@@ -67,6 +67,10 @@ class VVAEConfig(Section):
     # points per mesh fed to the encoder at each training step (a fresh random subset every
     # step; 0 = all stored points); evaluation always uses all of them
     train_points: int = Field(4096, ge=0)
+    # torch intra-op threads for train-vvae / eval-vvae; 0 = torch's default. On a small
+    # shared CPU one thread is faster: sparse ops are gather/scatter bound and oversubscribed
+    # threads stall each other
+    num_threads: int = Field(1, ge=0)
     # stage
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the Figure 6a style PNG
     train: TrainConfig = _VVAE_TRAIN

@@ -18,6 +18,7 @@ _BLOCK_FLOATS = 1 << 18  # pre-activation block for all-pairs scoring: ~1 MiB, c
 class EdgeHead(nn.Module):
     def __init__(self, dim: int, hidden: int = 256, depth: int = 1) -> None:
         super().__init__()
+        self.in_dim = dim
         self.proj_i = nn.Linear(dim, hidden)  # A (and the bias b)
         self.proj_j = nn.Linear(dim, hidden, bias=False)  # B
         self.hidden = nn.ModuleList(nn.Linear(hidden, hidden) for _ in range(depth - 1))

@@ -13,6 +13,7 @@ def asymmetric_focal_loss(
     gamma_pos: float = 1.0,
     clip: float = 0.05,
     eps: float = 1e-8,
+    neg_weight: float = 1.0,
 ) -> Tensor:
     """Asymmetric focal loss (Ridnik et al. 2021) as the first LATO uses it.
 
@@ -20,6 +21,8 @@ def asymmetric_focal_loss(
     get a stronger focusing exponent and a probability margin ``clip``: a negative with
     ``p <= clip`` costs nothing. The total is summed and divided by the number of positives
     (at least 1), not averaged, so the loss scale does not shrink as negatives are added.
+    ``neg_weight`` scales the negative term: with gamma_neg = 4 a negative at p = 0.5 costs
+    ~14x less than a positive there, too little when all N^2/2 pairs are scored at inference.
     """
     if logits.shape != targets.shape:
         raise ValueError(f"logits {tuple(logits.shape)} and targets {tuple(targets.shape)} differ")
@@ -28,7 +31,7 @@ def asymmetric_focal_loss(
     p_neg = (p - clip).clamp(min=0) if clip > 0 else p  # shifted probability of a negative
     loss_pos = y * torch.log(p.clamp(min=eps)) * (1 - p).pow(gamma_pos)
     loss_neg = (1 - y) * torch.log((1 - p_neg).clamp(min=eps)) * p_neg.pow(gamma_neg)
-    return -(loss_pos + loss_neg).sum() / y.sum().clamp(min=1)
+    return -(loss_pos + neg_weight * loss_neg).sum() / y.sum().clamp(min=1)
 
 
 def gaussian_kl(mu: Tensor, logvar: Tensor) -> Tensor:

@@ -25,13 +25,13 @@ from lato2.models.layers import Block, Rope3D, RopeAngles
 from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
 from lato2.models.topo_batch import TopoBatch, collate_meshes
-from lato2.models.vertex_embed import VertexEmbed, quantize
+from lato2.models.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.topology.pairs import PairScores, decode_all_pairs, decode_knn
 
 
 @dataclass(frozen=True)
 class TVAEOutput:
-    h: Tensor  # [B,N,width] decoder states fed to the edge head
+    h: Tensor  # [B,N,D] edge-head inputs (decoder states, + coordinates if configured)
     mu: Tensor | None  # [B,N,latent_dim] (None in deterministic mode)
     logvar: Tensor | None
     z: Tensor | None  # the latent the decoder saw
@@ -59,7 +59,9 @@ class TVAE(nn.Module):
         self.dec_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
         self.decoder = blocks(c.dec_depth)
         self.dec_norm = nn.LayerNorm(c.width)
-        self.edge_head = EdgeHead(c.width, c.edge_hidden, c.edge_depth)
+        self.edge_head = EdgeHead(
+            c.width + (3 if c.edge_coord_scale else 0), c.edge_hidden, c.edge_depth
+        )
 
     # ------------------------------------------------------------------ the model
     def _context(self, batch: TopoBatch) -> tuple[Tensor, AttnMask | None, RopeAngles | None]:
@@ -81,14 +83,24 @@ class TVAE(nn.Module):
         return mu, logvar
 
     def decode(self, z: Tensor | None, batch: TopoBatch) -> Tensor:
-        """Decoder states ``h [B,N,width]`` from latents (None in deterministic mode)."""
+        """Edge-head inputs ``h [B,N,D]`` from latents (None in deterministic mode).
+
+        With ``edge_coord_scale`` the binned coordinates (times the scale) are appended:
+        ``A h_i + B h_j`` can then form ``w·(x_i - x_j)`` exactly and the ReLU MLP an L1
+        distance, so "far apart means no edge" needs no learning through the LayerNorm'd
+        states. At CPU scale this is what keeps far pairs out of all-pairs decoding.
+        """
         ij, full, cs = self._context(batch)
         x = self.dec_embed(ij)
         if z is not None:
             x = x + self.from_latent(z)
         for blk in self.decoder:
             x = blk(x, full, self.rope, cs, max_dense_n=self.config.dense_mask_max_n)
-        return self.dec_norm(x)
+        x = self.dec_norm(x)
+        if not self.config.edge_coord_scale:
+            return x
+        geo = dequantize(ij, self.config.bins) * (0.5 * self.config.edge_coord_scale)
+        return torch.cat([x, geo.to(x.dtype)], dim=-1)
 
     def forward(
         self, batch: TopoBatch, sample: bool | None = None, generator: torch.Generator | None = None
@@ -107,7 +119,7 @@ class TVAE(nn.Module):
         return TVAEOutput(h, mu, logvar, z, logits)
 
     def loss(self, batch: TopoBatch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
-        return tvae_loss(self(batch, generator=generator), batch, self.config.kl_weight)
+        return tvae_loss(self(batch, generator=generator), batch, self.config)
 
     # ------------------------------------------------------------------ inference
     @torch.no_grad()
@@ -125,16 +137,17 @@ class TVAE(nn.Module):
         return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size)
 
 
-def tvae_loss(out: TVAEOutput, batch: TopoBatch, kl_weight: float) -> dict[str, Tensor]:
-    """``asl + kl_weight * kl`` over the candidate pairs (paper eq. 6); KL is the mean over
-    real (non-padding) vertices of the per-vertex KL summed over latent channels."""
+def tvae_loss(out: TVAEOutput, batch: TopoBatch, config: TVAEConfig) -> dict[str, Tensor]:
+    """``asl + kl_weight * kl`` over the candidate pairs (paper eq. 6), the negative term of
+    the ASL scaled by ``neg_weight``; KL is the mean over real (non-padding) vertices of the
+    per-vertex KL summed over latent channels."""
     if out.logits is None or batch.labels is None:
         raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
-    asl = asymmetric_focal_loss(out.logits, batch.labels)
+    asl = asymmetric_focal_loss(out.logits, batch.labels, neg_weight=config.neg_weight)
     kl = out.h.new_zeros(())
     if out.mu is not None and out.logvar is not None:
         kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()
-    return {"loss": asl + kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
+    return {"loss": asl + config.kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
 
 
 def loss_fn(net: nn.Module, batch: TopoBatch) -> tuple[Tensor, dict[str, float]]:
@@ -143,5 +156,5 @@ def loss_fn(net: nn.Module, batch: TopoBatch) -> tuple[Tensor, dict[str, float]]
     if not isinstance(model, TVAE):
         raise TypeError(f"expected a TVAE, got {type(model).__name__}")
     batch = batch.to(next(model.parameters()).device)
-    parts = tvae_loss(net(batch), batch, model.config.kl_weight)
+    parts = tvae_loss(net(batch), batch, model.config)
     return parts["loss"], {"asl": float(parts["asl"]), "kl": float(parts["kl"])}

@@ -15,7 +15,14 @@ from lato2.topology.holes import drop_holes, is_triangle_mesh
 from lato2.topology.ngons import free_orbits
 from lato2.topology.orient import corner_normals, orient
 from lato2.topology.rotation import build_rotation
-from lato2.topology.select import Candidates, base_score, corner_slots, score, select
+from lato2.topology.select import (
+    Candidates,
+    base_score,
+    corner_slots,
+    score,
+    select,
+    usage,
+)
 
 
 def recover_candidates(
@@ -47,17 +54,22 @@ def recover_candidates(
     hi = np.maximum(slots.strong_a[ok], slots.strong_b[ok])
     key = np.unique(lo * len(strong.src) + hi)
     corners = np.stack([key // len(strong.src), key % len(strong.src)], 1)
-    normal, rot = None, None
     base = base_score(x, g, cands, slots)
+    sure = max(cfg.min_wedge_fraction, cfg.sure_wedge_fraction)
+    chosen, rot = Candidates.from_blocks([]), None
     for i in range(1 + cfg.refine_passes):
-        if i:
-            normal = corner_normals(chosen, x)
+        normal = corner_normals(chosen, x) if i else None
         rot = build_rotation(x, strong, corners, normal, rot)
         sc = score(g, rot, cands, slots, base)
-        tiers = np.unique(sc.wedge_frac)[::-1]
-        chosen = orient(cands.subset(select(sc, g.num_edges, cfg.min_wedge_fraction, tiers)), x)
+        chosen = orient(cands.subset(select(sc, g.num_edges, sure)), x)
     tri_mesh = is_triangle_mesh(chosen, cfg.triangle_mesh_quad_share)
     chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
+    if cfg.min_wedge_fraction < sure:
+        # the doubtful cycles come last: only where neither a sure cycle nor a gap face fits
+        late = select(sc, g.num_edges, cfg.min_wedge_fraction, sure, *usage(g, chosen))
+        if len(late):
+            chosen = orient(Candidates.concat([chosen, cands.subset(late)]), x)
+            chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
     return drop_holes(chosen, g.num_vertices) if tri_mesh else chosen
 
 
@@ -68,7 +80,13 @@ def fill_gaps(
     face added removes gaps and so makes more vertices single-gap; then the rest at once."""
     for _ in range(cfg.gap_passes):
         more, sure = free_orbits(
-            x, g, chosen, max_face_sides, cfg.max_ngon_nonplanarity, cfg.min_orbit_sides
+            x,
+            g,
+            chosen,
+            max_face_sides,
+            cfg.max_ngon_nonplanarity,
+            cfg.min_gap_sides,
+            cfg.gap_fold_cos,
         )
         if not len(more):
             break
@@ -86,10 +104,21 @@ def recover_faces(
 ) -> list[list[int]]:
     """Polygon faces of the graph ``(vertices, edges)``, consistently wound where possible.
 
-    Triangles are 3-cycles, quads chordless 4-cycles, n-gons (``max_face_sides`` > 4) traced
-    face orbits; each edge ends up in at most two faces. ``edge_prob`` [E] (optional) ranks
-    competing cycles, and an edge below ``cfg.weak_edge_prob`` is no chord and no rotation
-    neighbour, so an improbable diagonal cannot split a quad.
+    1. Candidates: 3-cycles (not the outline of a flattened fan) and chordless 4-cycles.
+    2. Each scores by its share of corners that are wedges of a rotation system (+ edge
+       probability, planarity); greedy selection keeps an edge in at most two faces and a
+       wedge in at most one. Cycles with few wedge corners (``cfg.sure_wedge_fraction``)
+       wait until step 4.
+    3. Gap faces: the free half-edges the wound faces leave close into orbits (``ngons``);
+       simple, near-planar ones up to ``max_face_sides`` that do not fold over their
+       neighbours become faces (n-gons, and triangles/quads the wedge test missed).
+    4. The doubtful cycles of step 2 where they still fit, and step 3 again.
+    5. In a triangle mesh (few quads), outlines made of triangle edges stay open (``holes``).
+
+    ``edge_prob`` [E] (optional) ranks competing cycles, and an edge below
+    ``cfg.weak_edge_prob`` is no chord and no rotation neighbour, so an improbable diagonal
+    cannot split a quad. ``cfg.max_face_sides`` is the pipeline's setting; this function's
+    own default of 4 gives triangles and quads only.
     """
     return recover_candidates(vertices, edges, edge_prob, max_face_sides, cfg).polygons()
 

@@ -7,8 +7,10 @@ one gap (the common case: a boundary vertex of the chosen surface) the gap is kn
 faces alone, with no projection; only where a vertex has several gaps are the fans put in
 angular order around the wound normal (taken from the faces at the vertex, else spread from
 its neighbours). Following gap after gap is a permutation of the free half-edges; its short,
-simple, near-planar orbits are the missing faces (and holes; see ``holes``). Vectorised: every
-orbit is followed for at most ``max_sides`` steps at once.
+simple, near-planar orbits are the missing faces, unless they fold over their neighbours (the
+rim of an open patch) or outline a hole of a triangle mesh (see ``holes``). Vectorised: every
+orbit is followed for at most ``max_sides`` steps at once, and only the end points of edges
+still short of two faces are looked at.
 """
 
 from __future__ import annotations

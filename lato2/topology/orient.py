@@ -1,8 +1,12 @@
 """Consistent orientation: flip faces so that every edge shared by two faces is walked in
-opposite directions by them, then turn each closed component outward.
+opposite directions by them, then turn each part outward.
 
-The face-adjacency graph is searched once from a virtual root joined to every component, and
-the flip parity is pushed down the BFS tree by pointer doubling (no Python loop over faces).
+Edge-connected components are wound exactly. Components that meet only at vertices (the
+faces between them are still missing, e.g. n-gons not traced yet) are wound so that their
+normals agree there: otherwise each would get an arbitrary sign and the gaps between them
+could not be traced. A relation graph is searched once from a virtual root joined to every
+component, and the flip parity is pushed down the BFS tree by pointer doubling (no Python
+loop over faces).
 """
 
 from __future__ import annotations
@@ -72,9 +76,7 @@ def _edge_relations(c: Candidates, num_vertices: int) -> tuple[np.ndarray, ...]:
     return f1[keep], f2[keep], same_dir[keep]
 
 
-def _vertex_relations(
-    c: Candidates, x: np.ndarray, comp: np.ndarray
-) -> tuple[np.ndarray, ...]:
+def _vertex_relations(c: Candidates, x: np.ndarray, comp: np.ndarray) -> tuple[np.ndarray, ...]:
     """Pairs of (edge-connected, wound) components meeting at vertices, and whether their
     corner normals there point apart (summed over the shared vertices). Components that
     share no edge are linked only through the faces still missing between them."""
@@ -124,23 +126,22 @@ def orient(c: Candidates, vertices: np.ndarray) -> Candidates:
     x = np.asarray(vertices, dtype=np.float64)
     f1, f2, same_dir = _edge_relations(c, len(x))
     flip, top = tree_parity(len(c), f1, f2, same_dir)
-    c = reverse(c, flip)
     _, comp = np.unique(top, return_inverse=True)
-    c1, c2, apart = _vertex_relations(c, x, comp)
-    cflip, ctop = tree_parity(int(comp.max()) + 1, c1, c2, apart)
-    c = reverse(c, cflip[comp])
-    lab = ctop[comp]
-    # signed volume per part from the fan triangulation of each face
+    lab = comp
+    if comp.max() > 0:
+        c1, c2, apart = _vertex_relations(reverse(c, flip), x, comp)
+        cflip, ctop = tree_parity(int(comp.max()) + 1, c1, c2, apart)
+        flip, lab = flip ^ cflip[comp], ctop[comp]
+    # signed volume per part from the fan triangulation of each face, as it will be wound
     n = len(c)
-    size = c.size
-    ntri = size - 2
+    ntri = c.size - 2
     fid = np.repeat(np.arange(n), ntri)
     s = np.repeat(c.offsets[:-1], ntri)
     j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri)
     p0, p1, p2 = x[c.verts[s]], x[c.verts[s + j + 1]], x[c.verts[s + j + 2]]
-    vol = np.einsum("ij,ij->i", p0, np.cross(p1, p2))
+    vol = np.einsum("ij,ij->i", p0, np.cross(p1, p2)) * np.where(flip, -1.0, 1.0)[fid]
     part_vol = np.bincount(lab[fid], vol, n)
-    return reverse(c, part_vol[lab] < 0)
+    return reverse(c, flip ^ (part_vol[lab] < 0))
 
 
 def _corner_normal(c: Candidates, x: np.ndarray, idx: np.ndarray | None = None) -> np.ndarray:
@@ -154,9 +155,7 @@ def _corner_normal(c: Candidates, x: np.ndarray, idx: np.ndarray | None = None) 
     return unit(np.cross(p - x[prv], x[nxt] - p))
 
 
-def corner_normals(
-    c: Candidates, vertices: np.ndarray, at: np.ndarray | None = None
-) -> np.ndarray:
+def corner_normals(c: Candidates, vertices: np.ndarray, at: np.ndarray | None = None) -> np.ndarray:
     """[V,3] sum of the unit corner normals of the (oriented) faces at each vertex (only at
     the vertices where the [V] mask ``at`` holds, if given); zero at a vertex without faces.
     On a sharp corner this is the direction the faces open towards, which a normal fitted to

@@ -83,7 +83,8 @@ class Scored:
     wedge_frac: np.ndarray  # [N]
     score: np.ndarray  # [N] higher is better
     edge_ids: np.ndarray  # [sum k] edge (corner -> next) of the full graph
-    corner_keys: np.ndarray  # [sum k] unique id of the corner wedge
+    corner_keys: np.ndarray  # [C] sorted unique corner wedge keys
+    corner_ids: np.ndarray  # [sum k] index of each corner's wedge in ``corner_keys``
 
 
 def nonplanarity(x: np.ndarray, c: Candidates) -> np.ndarray:
@@ -130,6 +131,8 @@ class CornerSlots:
     b: np.ndarray
     strong_a: np.ndarray
     strong_b: np.ndarray
+    corner_keys: np.ndarray  # [C] sorted unique corner wedge keys
+    corner_ids: np.ndarray  # [sum k] index of each corner's wedge in ``corner_keys``
 
 
 def corner_slots(g: Graph, strong: Graph, c: Candidates) -> CornerSlots:
@@ -138,9 +141,10 @@ def corner_slots(g: Graph, strong: Graph, c: Candidates) -> CornerSlots:
     sa, sb = g.slot(v, prv), g.slot(v, nxt)
     if (sa < 0).any() or (sb < 0).any():
         raise ValueError("a candidate cycle uses a pair that is not an edge")
+    ck, cid = np.unique(corner_key(g, sa, sb), return_inverse=True)
     if strong is g:
-        return CornerSlots(sa, sb, sa, sb)
-    return CornerSlots(sa, sb, strong.slot(v, prv), strong.slot(v, nxt))
+        return CornerSlots(sa, sb, sa, sb, ck, cid)
+    return CornerSlots(sa, sb, strong.slot(v, prv), strong.slot(v, nxt), ck, cid)
 
 
 def score(g: Graph, rot: Rotation, c: Candidates, slots: CornerSlots, base: np.ndarray) -> Scored:
@@ -149,9 +153,8 @@ def score(g: Graph, rot: Rotation, c: Candidates, slots: CornerSlots, base: np.n
     n = len(c)
     fid = np.repeat(np.arange(n), c.size)
     wedge_frac = np.bincount(fid, wedge, n) / np.maximum(c.size, 1)
-    lo, hi = np.minimum(slots.a, slots.b), np.maximum(slots.a, slots.b)
-    corner = lo * (len(g.src) + 1) + hi
-    return Scored(c, wedge_frac, wedge_frac * 4.0 + base, g.slot_edge[slots.b], corner)
+    score = wedge_frac * 4.0 + base
+    return Scored(c, wedge_frac, score, g.slot_edge[slots.b], slots.corner_keys, slots.corner_ids)
 
 
 def base_score(x: np.ndarray, g: Graph, c: Candidates, slots: CornerSlots) -> np.ndarray:
@@ -163,19 +166,45 @@ def base_score(x: np.ndarray, g: Graph, c: Candidates, slots: CornerSlots) -> np
     return mean_p * 2.0 - np.minimum(nonplanarity(x, c), 1.0)
 
 
-def select(sc: Scored, num_edges: int, min_wedge_frac: float, tiers: np.ndarray) -> np.ndarray:
-    """Indices of the accepted candidates (greedy by tier, then score; see module doc)."""
+def corner_key(g: Graph, slot_a: np.ndarray, slot_b: np.ndarray) -> np.ndarray:
+    """Unique id of the corner wedge between two slots of one vertex (either order)."""
+    lo, hi = np.minimum(slot_a, slot_b), np.maximum(slot_a, slot_b)
+    return lo * (len(g.src) + 1) + hi
+
+
+def usage(g: Graph, c: Candidates) -> tuple[np.ndarray, np.ndarray]:
+    """How the faces ``c`` use ``g``: faces per edge ``[E]`` and their corner keys."""
+    prv, nxt = c.neighbours()
+    sa, sb = g.slot(c.verts, prv), g.slot(c.verts, nxt)
+    ok = (sa >= 0) & (sb >= 0)
+    edge_use = np.bincount(g.slot_edge[sb[ok]], minlength=g.num_edges)
+    return edge_use, corner_key(g, sa[ok], sb[ok])
+
+
+def select(
+    sc: Scored,
+    num_edges: int,
+    lo: float,
+    hi: float = np.inf,
+    edge_use: np.ndarray | None = None,
+    taken_corners: np.ndarray | None = None,
+) -> np.ndarray:
+    """Indices of the accepted candidates with wedge fraction in [lo, hi) (greedy by tier,
+    then score; see module doc), given faces already taken (their ``usage``)."""
     c = sc.cands
-    edge_use = np.zeros(num_edges, np.int64)
-    ck, cinv = np.unique(sc.corner_keys, return_inverse=True)
+    edge_use = np.zeros(num_edges, np.int64) if edge_use is None else edge_use.copy()
+    ck, cinv = sc.corner_keys, sc.corner_ids
     corner_use = np.zeros(len(ck), np.int64)
+    if taken_corners is not None and len(taken_corners) and len(ck):
+        pos = np.minimum(np.searchsorted(ck, taken_corners), len(ck) - 1)
+        np.add.at(corner_use, pos[ck[pos] == taken_corners], 1)
     fid = np.repeat(np.arange(len(c)), c.size)
+    wf = sc.wedge_frac
+    tiers = np.unique(wf[(wf >= lo - 1e-9) & (wf < hi - 1e-9)])[::-1]
     accepted: list[np.ndarray] = []
-    for lo in tiers:
-        if lo < min_wedge_frac - 1e-9:
-            break
-        hi = np.inf if lo == tiers[0] else tiers[tiers > lo].min()
-        tier = np.flatnonzero((sc.wedge_frac >= lo - 1e-9) & (sc.wedge_frac < hi - 1e-9))
+    for k, t in enumerate(tiers):
+        top = hi if k == 0 else tiers[k - 1]
+        tier = np.flatnonzero((wf >= t - 1e-9) & (wf < top - 1e-9))
         if not len(tier):
             continue
         tier = tier[np.argsort(-sc.score[tier], kind="stable")]

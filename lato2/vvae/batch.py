@@ -14,6 +14,7 @@ from lato2.data.store import SampleStore
 from lato2.models.vvae_targets import VertexTargets
 
 TRAIN_KEYS = ("points", "normals", "vdf", "fine_coords", "fine_offsets", "coarse_coords")
+POINT_ARRAYS = ("points", "normals", "vdf")
 EVAL_KEYS = (*TRAIN_KEYS, "vertices")
 
 
@@ -59,3 +60,28 @@ def model_inputs(batch: dict[str, Any], fine_res: int) -> tuple[dict[str, Any], 
         "support": support,
     }
     return kwargs, targets
+
+
+def subsample_points(batch: dict[str, Any], per_mesh: int) -> dict[str, Any]:
+    """Keep ``per_mesh`` random points of every mesh (all of a mesh with fewer).
+
+    Draws from torch's global RNG, which the trainer seeds and checkpoints, so a run and its
+    resume see the same subsets; a fresh subset each step is cheap augmentation and makes
+    the encoder's fine-grid work smaller. ``per_mesh == 0`` keeps every point."""
+    if per_mesh < 0:
+        raise ValueError(f"per_mesh must be >= 0, got {per_mesh}")
+    owner = batch["points_batch"]
+    if per_mesh == 0 or owner.numel() == 0:
+        return batch
+    # a random score per point; keep the per_mesh smallest scores of each mesh
+    score = torch.rand(owner.shape[0], device=owner.device)
+    order = torch.argsort(owner.to(score.dtype) * 2.0 + score)  # mesh-major, random within
+    counts = torch.bincount(owner, minlength=int(owner.max()) + 1)
+    starts = torch.cumsum(counts, 0) - counts
+    rank = torch.arange(owner.shape[0], device=owner.device) - starts[owner[order]]
+    pick = torch.sort(order[rank < per_mesh]).values
+    out = dict(batch)
+    for key in POINT_ARRAYS:
+        out[key] = batch[key][pick]
+    out["points_batch"] = owner[pick]
+    return out

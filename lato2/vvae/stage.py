@@ -20,9 +20,10 @@ from lato2.data.store import SampleStore, open_store
 from lato2.models.io import load_model
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
+from lato2.topology.tvae_stage import torch_threads
 from lato2.train import fit
 from lato2.utils.atomic import write_bytes, write_json
-from lato2.vvae.batch import check_grid, model_inputs, train_dataset
+from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
 from lato2.vvae.evaluate import evaluate_meshes, mean_scores
 from lato2.vvae.plot import reconstruction_png
 
@@ -39,6 +40,11 @@ def _val_indices(store: SampleStore) -> list[int]:
 
 def train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     """Train (or resume) the V-VAE on the train split; returns the val metrics."""
+    with torch_threads(params.vvae.num_threads):
+        return _train_vvae(store_path, out, params)
+
+
+def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     store, out, cfg = open_store(store_path), Path(out), params.vvae
     fine, latent = params.grid.fine_res, params.grid.latent_res
     check_grid(store, fine, latent)
@@ -46,7 +52,7 @@ def train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[
     model = VVAE(cfg, fine, latent)
 
     def loss_fn(net: nn.Module, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
-        kwargs, targets = model_inputs(batch, fine)
+        kwargs, targets = model_inputs(subsample_points(batch, cfg.train_points), fine)
         return vvae_loss(net(**kwargs, targets=targets), targets, cfg)
 
     def eval_fn(net: nn.Module) -> dict[str, float]:
