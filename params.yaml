@@ -119,11 +119,13 @@ tvae:
   rope: true
   edge_hidden: 128
   edge_depth: 1
+  edge_coord_scale: 32.0
   deterministic: false
   dense_mask_max_n: 4096
   knn_k: 16
   num_random_negatives: 8
   kl_weight: 0.0001
+  neg_weight: 1.0
   threshold: 0.5
   chunk_size: 65536
   pair_mode: all

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from lato2.config import load_params
 from lato2.config.tvae import TVAEConfig
 from lato2.grid import voxelize
 from lato2.mesh.obj import load_obj
@@ -24,6 +25,7 @@ from lato2.topology import recover_faces
 from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
 
+ROOT = Path(__file__).resolve().parents[1]
 FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
 TINY = dict(width=32, heads=2, enc_depth=2, dec_depth=2, fourier_width=24, edge_hidden=16)
 
@@ -190,7 +192,7 @@ def test_batch_with_padding_equals_each_mesh_alone_and_chunked_attention_agrees(
 def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> None:
     torch.manual_seed(4)
     model = TVAE(TVAEConfig(**{**TINY, "edge_depth": 2}))
-    h = torch.randn(2, 9, model.config.width)
+    h = torch.randn(2, 9, model.edge_head.in_dim)
     ij = torch.combinations(torch.arange(9), 2)
     b = torch.randint(2, (len(ij), 1))
     fwd = torch.cat([b, ij], 1)
@@ -205,7 +207,7 @@ def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> Non
 def test_chunked_all_pairs_decoding_equals_unchunked() -> None:
     torch.manual_seed(5)
     head = TVAE(TVAEConfig(**TINY)).edge_head
-    h = torch.randn(23, TINY["width"])
+    h = torch.randn(23, head.in_dim)
     ref = decode_all_pairs(head, h, threshold=1e-9, chunk_size=10**6)
     assert len(ref.edges) == ref.num_scored == 23 * 22 // 2
     for chunk in (1, 7, 64):
@@ -227,7 +229,7 @@ def test_knn_mode_scores_only_candidates_and_reports_recall() -> None:
     v, e = grid_mesh()
     torch.manual_seed(6)
     head = TVAE(TVAEConfig(**TINY)).edge_head
-    h = torch.randn(len(v), TINY["width"])
+    h = torch.randn(len(v), head.in_dim)
     out = decode_knn(head, h, v, k=2, threshold=1e-9, true_edges=e)
     assert out.num_scored == len(out.edges) < len(v) * (len(v) - 1) // 2
     d = np.linalg.norm(v[:, None] - v[None], axis=-1) + np.eye(len(v)) * 1e9
@@ -361,6 +363,12 @@ def test_bad_batches_are_rejected() -> None:
         model_with_latent()(batch_of(v * 3, e))
     with pytest.raises(ValueError, match="divisible"):
         TVAEConfig(width=30, heads=4)
+
+
+def test_class_defaults_equal_params_yaml() -> None:
+    """`TVAEConfig()` is the model params.yaml trains, so code and pipeline cannot drift."""
+    yaml_tvae = load_params(ROOT / "params.yaml").tvae
+    assert TVAEConfig().model_dump() == yaml_tvae.model_dump()
 
 
 def test_paper_scale_parameter_count_is_about_180m() -> None:

@@ -81,5 +81,6 @@ class TVAEConfig(Section):
             dec_depth=6,
             latent_dim=16,
             edge_hidden=256,
+            edge_coord_scale=0.0,  # the paper's head sees the decoder states only
         )
         return cls(**{**sizes, **overrides})
