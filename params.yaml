@@ -62,7 +62,7 @@ topo:
 data: {use_synthetic: true}
 vvae:
   point_width: 32
-  enc_base_channels: 16
+  enc_base_channels: 8
   enc_max_channels: 64
   enc_blocks: 1
   width: 64
@@ -74,11 +74,12 @@ vvae:
   window: 8
   latent_channels: 32
   latent_support: store
-  dec_base_channels: 16
+  dec_base_channels: 8
   dec_max_channels: 64
   dec_blocks: 1
   cross_heads: 4
   prune_threshold: 0.5
+  prune_prior: 0.01
   offset_head: true
   vdf_downsample: true
   focal_weight: 1.0
@@ -86,9 +87,11 @@ vvae:
   offset_weight: 1.0
   kl_weight: 1.0e-06
   backend: torch
+  train_points: 4096
+  num_threads: 1
   plot_meshes: 4
   train:
-    lr: 0.002
+    lr: 0.003
     weight_decay: 0.0
     betas: [0.9, 0.999]
     batch_size: 2
@@ -97,8 +100,8 @@ vvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 150
-    checkpoint_every: 50
+    max_steps: 250
+    checkpoint_every: 125
     log_every: 10
     eval_every: 0
     num_workers: 0
@@ -130,6 +133,7 @@ tvae:
   chunk_size: 65536
   pair_mode: all
   infer_knn_k: 32
+  calibrate_meshes: 16
   max_vertices: 1024
   recover_max_degree: 8.0
   plot_meshes: 4

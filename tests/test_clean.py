@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 
 from lato2.config.ingest import IngestConfig
+from lato2.data import vdf
 from lato2.mesh.clean import clean_mesh, regroup
 from lato2.mesh.normalize import DegenerateMeshError, normalize
 from lato2.mesh.polymesh import PolyMesh
+from lato2.metrics.sampling import normalize_unit_box
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
 CFG = IngestConfig()
@@ -148,3 +150,15 @@ def test_normalize_into_unit_cube() -> None:
     assert np.argmax(hi - lo) == 0  # the longest (x) axis spans the cube
     with pytest.raises(DegenerateMeshError):
         normalize(PolyMesh.from_triangles(np.ones((3, 3)), [[0, 1, 2]]))
+
+
+def test_one_normalisation_and_one_degenerate_error() -> None:
+    """The metrics' unit box is the ingest normalisation, and a point-sized mesh raises the
+    same DegenerateMeshError class that VDF sampling raises."""
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(40, 3)) * [0.3, 2.0, 1.0] - [5.0, 0.0, 7.0]
+    mesh = PolyMesh.from_triangles(v, [[0, 1, 2]])
+    np.testing.assert_array_equal(normalize_unit_box(v), normalize(mesh).vertices)
+    assert vdf.DegenerateMeshError is DegenerateMeshError
+    with pytest.raises(DegenerateMeshError, match="pred has a zero-size bounding box"):
+        normalize_unit_box(np.ones((3, 3)), "pred")

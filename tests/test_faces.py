@@ -8,12 +8,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from lato2.config.topo import TopoConfig
 from lato2.mesh.obj import load_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sets import canonical_polygon, polygon_prf
 from lato2.topology import recover_faces, write_recovered
+from lato2.topology.edges import canonical_edges
+from lato2.topology.graph import build_graph
 from lato2.topology.reference import load_reference, mesh_files, reference_polygons
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -217,6 +220,38 @@ def test_empty_and_degenerate_inputs() -> None:
 def test_bad_input_raises(edges: np.ndarray, prob: np.ndarray | None, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         recover_faces(np.zeros((3, 3)), edges, edge_prob=prob)
+
+
+@pytest.mark.parametrize(
+    "edges, match",
+    [
+        (np.array([[0, 3]]), "out of range"),
+        (np.array([[2, 2]]), "self loop"),
+        (np.array([[[0, 1]]]), r"\[E,2\]"),
+        (np.array([[0.0, 1.0]]), "integers"),
+    ],
+)
+def test_one_edge_check_for_faces_and_tvae(edges: np.ndarray, match: str) -> None:
+    """Face recovery's graph and the T-VAE's canonical_edges refuse the same input alike."""
+    with pytest.raises(ValueError, match=match) as from_graph:
+        build_graph(3, edges)
+    with pytest.raises(ValueError, match=match) as from_canon:
+        canonical_edges(edges, 3)
+    assert str(from_graph.value) == str(from_canon.value)
+    e = np.array([[2, 0], [0, 1], [0, 2], [1, 0]])
+    np.testing.assert_array_equal(canonical_edges(e, 3), [[0, 1], [0, 2]])
+    np.testing.assert_array_equal(build_graph(3, e).edges, canonical_edges(e, 3))
+
+
+def test_glb_reference_is_welded_across_seams(tmp_path: Path) -> None:
+    box = trimesh.creation.box()
+    box.unmerge_vertices()  # 36 vertices: every triangle has its own corners, as at UV seams
+    path = tmp_path / "box.glb"
+    path.write_bytes(box.export(file_type="glb"))
+    m = load_reference(path)
+    assert (m.num_vertices, m.num_faces, len(m.edges())) == (8, 12, 18)
+    assert m.is_watertight()
+    assert len(reference_polygons(m)) == 12
 
 
 def test_write_recovered_round_trips_quads(tmp_path: Path) -> None:

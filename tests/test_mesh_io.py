@@ -10,6 +10,7 @@ import trimesh
 
 from lato2.mesh.io import load_mesh, parse_off, parse_ply
 from lato2.mesh.obj import MeshFormatError
+from lato2.mesh.polymesh import PolyMesh
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
 PENTA = [[0, 1, 2, 3, 4]]
@@ -118,3 +119,16 @@ def test_unreadable_inputs_raise_format_error(tmp_path: Path) -> None:
     for name in ("g.glb", "m.fbx"):
         with pytest.raises(MeshFormatError):
             load_mesh(tmp_path / name)
+
+
+def test_welded_merges_exact_duplicates_only() -> None:
+    # Two triangles of a square whose shared edge is split (a GLB-style attribute seam),
+    # plus a vertex 1e-9 away from a corner, which is a different position and stays.
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 0], [0, 1, 0], [0, 0, 0], [1e-9, 0, 0]])
+    m = PolyMesh.from_triangles(v, [[0, 1, 2], [3, 4, 5], [6, 1, 2]])
+    w = m.welded()
+    assert w.num_vertices == 5 and w.num_faces == 3
+    np.testing.assert_array_equal(w.face_size, m.face_size)
+    # every corner still sits where it was
+    np.testing.assert_array_equal(w.vertices[w.face_index], m.vertices[m.face_index])
+    assert len(w.edges()) == 7 and len(m.edges()) == 8  # the seam edge is shared once welded

@@ -24,6 +24,7 @@ from lato2.models.vertex_embed import quantize
 from lato2.topology import recover_faces
 from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
+from lato2.topology.tvae_calibrate import best_threshold, mesh_f1_curve
 
 ROOT = Path(__file__).resolve().parents[1]
 FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
@@ -363,6 +364,20 @@ def test_bad_batches_are_rejected() -> None:
         model_with_latent()(batch_of(v * 3, e))
     with pytest.raises(ValueError, match="divisible"):
         TVAEConfig(width=30, heads=4)
+
+
+def test_threshold_calibration_picks_the_best_mean_f1_cut() -> None:
+    # two true edges at 0.9 and 0.7, non-edges at 0.6, 0.5, 0.2: only a cut in (0.6, 0.7]
+    # keeps both edges and nothing else; the lowest grid point there is 0.625
+    probs = np.array([0.9, 0.7, 0.6, 0.5, 0.2])
+    curve = mesh_f1_curve(probs, np.array([True, True, False, False, False]), num_true=2)
+    assert curve.max() == 1.0
+    assert best_threshold([curve]) == pytest.approx(0.625)
+    # a second mesh whose edge sits at 0.55 pulls the mean optimum below 0.6
+    other = mesh_f1_curve(np.array([0.55]), np.array([True]), num_true=1)
+    assert best_threshold([curve, other, other]) < 0.55
+    with pytest.raises(ValueError, match="no meshes"):
+        best_threshold([])
 
 
 def test_class_defaults_equal_params_yaml() -> None:

@@ -21,8 +21,9 @@ from lato2.mesh.obj import load_obj, save_obj
 from lato2.models.io import load_model
 from lato2.models.vvae import VVAE, decoded_vertices
 from lato2.models.vvae_loss import vvae_loss
+from lato2.topology.tvae_stage import torch_threads
 from lato2.vvae import METRIC_KEYS, eval_vvae, train_vvae
-from lato2.vvae.batch import TRAIN_KEYS, model_inputs
+from lato2.vvae.batch import TRAIN_KEYS, model_inputs, subsample_points
 from lato2.vvae.evaluate import score_mesh
 from pipeline.cli import app
 
@@ -130,16 +131,49 @@ def test_inference_keeps_at_least_one_child_per_parent(store: Path) -> None:
         assert len(cells) >= 1 and np.abs(pos).max() <= 0.5
 
 
+def test_fresh_decoder_starts_from_the_prune_prior(store: Path) -> None:
+    kw, t = model_inputs(_batch(store), FINE)
+    for prior in (0.01, 0.5):
+        m = _model(prune_prior=prior)
+        with torch.no_grad():
+            levels = m(**kw, targets=t).decoded.levels
+        p = torch.sigmoid(torch.cat([lv.logits for lv in levels]))
+        # random head weights spread the logits around the prior's logit
+        assert abs(float(p.median()) - prior) < 0.5 * max(prior, 0.05), (prior, p.median())
+
+
+def test_subsample_points_per_mesh(store: Path) -> None:
+    b = _batch(store)
+    counts = torch.bincount(b["points_batch"])
+    assert subsample_points(b, 0) is b
+    torch.manual_seed(5)
+    s = subsample_points(b, 300)
+    assert torch.equal(torch.bincount(s["points_batch"]), torch.full_like(counts, 300))
+    # rows stay aligned: each kept point keeps its own normal, VDF and mesh
+    key = torch.cat([b["points"], b["points_batch"][:, None].float()], 1)
+    rows = {tuple(r) for r in torch.cat([key, b["normals"], b["vdf"]], 1).tolist()}
+    kept = torch.cat([s["points"], s["points_batch"][:, None].float(), s["normals"], s["vdf"]], 1)
+    assert all(tuple(r) in rows for r in kept.tolist())
+    torch.manual_seed(5)
+    assert torch.equal(subsample_points(b, 300)["points"], s["points"])
+    assert not torch.equal(subsample_points(b, 300)["points"], s["points"])  # fresh per call
+    big = subsample_points(b, 10**6)  # more than a mesh has: all of it
+    assert torch.equal(torch.sort(big["points"], 0).values, torch.sort(b["points"], 0).values)
+    with pytest.raises(ValueError, match="per_mesh"):
+        subsample_points(b, -1)
+
+
 def _train_steps(m: VVAE, b: dict, steps: int, lr: float) -> list[float]:
     opt = torch.optim.AdamW(m.parameters(), lr=lr)
     kw, t = model_inputs(b, FINE)
     losses = []
-    for _ in range(steps):
-        loss, _ = vvae_loss(m(**kw, targets=t), t, m.config)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
+    with torch_threads(1):  # two threads on a shared 2-core CPU measured ~10x slower
+        for _ in range(steps):
+            loss, _ = vvae_loss(m(**kw, targets=t), t, m.config)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss.detach()))
     return losses
 
 
@@ -205,7 +239,9 @@ def test_overfit_one_mesh(store: Path) -> None:
 
 def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> None:
     out = tmp_path / "vvae"
-    metrics = train_vvae(store, out, _params())
+    threads = torch.get_num_threads()
+    metrics = train_vvae(store, out, _params(num_threads=threads + 1, train_points=500))
+    assert torch.get_num_threads() == threads  # the stage's thread count does not leak
     on_disk = json.loads((out / "metrics.json").read_text())
     assert set(on_disk) == {*METRIC_KEYS, "num_meshes"} and on_disk == metrics
     assert on_disk["num_meshes"] == len(open_store(store).indices("val"))
@@ -214,7 +250,7 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     assert (out / "live").is_dir()
     png = (out / "val_vertices.png").read_bytes()
     # rerun = resume of a finished run: same metrics, same bytes
-    assert train_vvae(store, out, _params()) == metrics
+    assert train_vvae(store, out, _params(num_threads=threads + 1, train_points=500)) == metrics
     assert (out / "val_vertices.png").read_bytes() == png
     unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))
     res = eval_vvae(out, unseen, tmp_path / "eval.json")

@@ -48,6 +48,7 @@ class TVAEConfig(Section):
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
     pair_mode: Literal["all", "knn"] = "all"  # all pairs i<j, or kNN candidates
     infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
+    calibrate_meshes: int = Field(16, ge=0)  # train meshes that pick `threshold`; 0 = keep it
     # stage (lato2.topology.tvae_stage)
     max_vertices: int = Field(1024, ge=2)  # bigger meshes are skipped in training, not in eval
     recover_max_degree: float = Field(8.0, gt=0)  # denser predicted graphs get no faces

@@ -16,12 +16,12 @@ from lato2.config.base import Section
 from lato2.config.train import TrainConfig
 
 _VVAE_TRAIN = TrainConfig(
-    lr=2e-3,
+    lr=3e-3,
     batch_size=2,
-    max_steps=150,
+    max_steps=250,
     warmup_steps=20,
     min_lr_ratio=0.05,
-    checkpoint_every=50,
+    checkpoint_every=125,
     log_every=10,
 )
 
@@ -29,7 +29,7 @@ _VVAE_TRAIN = TrainConfig(
 class VVAEConfig(Section):
     # encoder: PointNet -> scatter-mean into the fine grid -> strided residual blocks
     point_width: int = Field(32, ge=4)  # PointNet hidden width
-    enc_base_channels: int = Field(16, ge=4)  # channels at the fine grid
+    enc_base_channels: int = Field(8, ge=4)  # channels at the fine grid
     enc_max_channels: int = Field(64, ge=4)
     enc_blocks: int = Field(1, ge=0)  # residual blocks per level, after each downsample
     # transformers at the latent grid (paper: width 512, 8 heads)
@@ -46,7 +46,7 @@ class VVAEConfig(Section):
     # the cells the sampled points reach
     latent_support: Literal["store", "points"] = "store"
     # decoder: per level subdivide -> conv -> prune head -> cross-attention to the latent
-    dec_base_channels: int = Field(16, ge=4)  # channels at the fine grid
+    dec_base_channels: int = Field(8, ge=4)  # channels at the fine grid
     dec_max_channels: int = Field(64, ge=4)
     dec_blocks: int = Field(1, ge=0)  # residual conv blocks per level
     cross_heads: int = Field(4, ge=1)

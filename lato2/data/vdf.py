@@ -21,15 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from lato2.data.adjacency import edge_adjacency
+from lato2.mesh.errors import DegenerateMeshError
 from lato2.mesh.polymesh import PolyMesh
+
+__all__ = ["MODES", "DegenerateMeshError", "VdfSample", "canonical_rank", "sample_vdf"]
 
 MODES: tuple[str, ...] = ("face_area", "face_uniform", "edge_length", "edge_uniform")
 DEGENERATE_CROSS = 1e-12  # |cross| at or below this: a zero-area triangle (unit-cube space)
 NORMALIZE_EPS = 1e-8  # as the release: d / (|d| + eps)
-
-
-class DegenerateMeshError(ValueError):
-    """A mesh with no usable surface (total area 0): it cannot be sampled."""
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from importlib import import_module
 from typing import Any
 
+from lato2.mesh.errors import DegenerateMeshError
 from lato2.mesh.io import load_mesh
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import MeshFormatError, load_obj, save_obj
@@ -24,6 +25,7 @@ _LAZY = {
 
 __all__ = [
     "CleanupError",
+    "DegenerateMeshError",
     "IngestError",
     "MeshFormatError",
     "PolyMesh",

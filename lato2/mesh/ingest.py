@@ -13,18 +13,13 @@ trimesh becomes a ``worker_crash`` / ``timeout`` row instead of killing the stag
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import re
-import signal
-import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from multiprocessing.connection import wait
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
 
 from lato2.config.ingest import IngestConfig
 from lato2.mesh.clean import CleanupError, clean_mesh
@@ -41,6 +36,7 @@ from lato2.mesh.normalize import DegenerateMeshError, normalize
 from lato2.mesh.obj import MeshFormatError, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.utils.atomic import write_json, write_text
+from lato2.utils.isolated import isolated_map
 from lato2.utils.seeding import stable_hash
 
 _MAX_ID = 160
@@ -186,10 +182,16 @@ def _process(job: Job, row: Row) -> None:
         row["status"] = "ok"
 
 
-def process_one(job: Job) -> Row:
-    """The manifest row for one input. Never raises: any failure becomes the status."""
+def _blank_row(job: Job) -> Row:
+    """Every manifest column present (empty), with the job's id and source filled in."""
     row: Row = dict.fromkeys(MANIFEST_COLUMNS, "")
     row.update(id=job.mesh_id, source=job.source)
+    return row
+
+
+def process_one(job: Job) -> Row:
+    """The manifest row for one input. Never raises: any failure becomes the status."""
+    row = _blank_row(job)
     try:
         _process(job, row)
     except Exception as exc:  # a bug or an unforeseen library error: record, keep going
@@ -198,78 +200,16 @@ def process_one(job: Job) -> Row:
 
 
 # ------------------------------------------------------------------------------ isolation
-def _child(fn: Callable[[Job], Row], job: Job, conn) -> None:
-    conn.send(fn(job))
-    conn.close()
-
-
 def _crash_row(job: Job, status: str) -> Row:
-    row: Row = dict.fromkeys(MANIFEST_COLUMNS, "")
-    row.update(id=job.mesh_id, source=job.source, status=status)
-    return row
-
-
-def _exit_reason(code: int | None) -> str:
-    if code is not None and code < 0:
-        try:
-            return f"worker_crash: {signal.Signals(-code).name}"
-        except ValueError:
-            return f"worker_crash: signal {-code}"
-    return f"worker_crash: exit code {code}"
-
-
-class _Bar(tqdm):
-    monitor_interval = 0  # no monitor thread: the parent forks while the bar is alive
+    return {**_blank_row(job), "status": status}
 
 
 def run_isolated(
     fn: Callable[[Job], Row], jobs: Sequence[Job], workers: int, timeout_s: float
 ) -> list[Row]:
-    """Run ``fn`` on each job in its own process, ``workers`` at a time; rows in job order.
-
-    A child that dies without answering yields a ``worker_crash`` row, one that runs past
-    ``timeout_s`` is killed and yields ``timeout``. The order of results is the order of
-    ``jobs``, so the output never depends on ``workers``.
-    """
-    methods = mp.get_all_start_methods()
-    ctx = mp.get_context("fork" if "fork" in methods else "spawn")
-    rows: list[Row | None] = [None] * len(jobs)
-    active: dict[int, tuple] = {}  # job index -> (process, connection, deadline)
-    todo = iter(range(len(jobs)))
-    with _Bar(total=len(jobs), desc="ingest", unit="mesh", dynamic_ncols=True) as bar:
-        while True:
-            while len(active) < max(1, workers):
-                i = next(todo, None)
-                if i is None:
-                    break
-                recv, send = ctx.Pipe(duplex=False)
-                proc = ctx.Process(target=_child, args=(fn, jobs[i], send), daemon=True)
-                proc.start()
-                send.close()
-                active[i] = (proc, recv, time.monotonic() + timeout_s)
-            if not active:
-                break
-            soonest = min(d for _, _, d in active.values())
-            ready = wait(
-                [c for _, c, _ in active.values()], timeout=max(0.0, soonest - time.monotonic())
-            )
-            for i, (proc, conn, deadline) in list(active.items()):
-                if conn in ready:
-                    try:
-                        rows[i] = conn.recv()
-                    except (EOFError, OSError):
-                        proc.join()
-                        rows[i] = _crash_row(jobs[i], _exit_reason(proc.exitcode))
-                elif time.monotonic() >= deadline:
-                    proc.kill()
-                    rows[i] = _crash_row(jobs[i], f"timeout: over {timeout_s:g} s")
-                else:
-                    continue
-                proc.join()
-                conn.close()
-                del active[i]
-                bar.update(1)
-    return [r for r in rows if r is not None]
+    """``fn`` on each job in its own forked process (``lato2.utils.isolated.isolated_map``):
+    a crash or a hang becomes a ``worker_crash`` / ``timeout`` row; rows in job order."""
+    return isolated_map(fn, jobs, workers, timeout_s, _crash_row, desc="ingest", unit="mesh")
 
 
 # ------------------------------------------------------------------------------ manifest

@@ -133,3 +133,12 @@ class PolyMesh:
 
     def with_vertices(self, vertices: np.ndarray) -> PolyMesh:
         return PolyMesh(vertices, self.face_index, self.face_size)
+
+    def welded(self) -> PolyMesh:
+        """Vertices at exactly the same position merged into one, in lexicographic order.
+
+        Triangle formats (GLB/glTF/STL) split a vertex at every attribute seam; without this
+        the faces on either side of a seam share no vertex, so no edge crosses it.
+        """
+        verts, inv = np.unique(self.vertices, axis=0, return_inverse=True)
+        return PolyMesh(verts, inv.reshape(-1)[self.face_index], self.face_size)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lato2.mesh.normalize import normalize_points
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.distance import as_points
 
@@ -35,15 +36,10 @@ def as_triangles(mesh: MeshLike, name: str = "mesh") -> tuple[np.ndarray, np.nda
 
 
 def normalize_unit_box(vertices: np.ndarray, name: str = "mesh") -> np.ndarray:
-    """Centre the bounding box at the origin and divide by its largest extent: [-0.5, 0.5]^3."""
-    v = as_points(vertices, name)
-    if not len(v):
-        raise ValueError(f"{name} has no vertices to normalise")
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    extent = float((hi - lo).max())
-    if extent <= 0.0:
-        raise ValueError(f"{name} has a zero-size bounding box; cannot normalise")
-    return (v - 0.5 * (lo + hi)) / extent
+    """The project's one bbox normalisation (``lato2.mesh.normalize``), after the metrics'
+    own [N,3]/finite check, so a bad argument is named; degenerate input raises
+    ``DegenerateMeshError`` (a ValueError)."""
+    return normalize_points(as_points(vertices, name), name)
 
 
 def triangle_frames(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

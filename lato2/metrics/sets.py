@@ -9,13 +9,15 @@ at and whichever way it winds. ``canonical_polygon`` fixes one spelling per poly
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
+from lato2.metrics.scores import Scores
+
 
 @dataclass(frozen=True)
-class SetScores:
+class SetScores(Scores):
     """Precision/recall/F1/IoU of a predicted set against a ground-truth set.
 
     Conventions: both sets empty -> every score is 1 (nothing to find, nothing wrong);
@@ -29,9 +31,6 @@ class SetScores:
     tp: int
     num_pred: int
     num_gt: int
-
-    def as_dict(self) -> dict[str, float | int]:
-        return asdict(self)
 
 
 def scores_from_counts(tp: int, num_pred: int, num_gt: int) -> SetScores:

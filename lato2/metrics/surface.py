@@ -16,24 +16,22 @@ CD below the sampling noise floor).
 from __future__ import annotations
 
 import hashlib
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from lato2.metrics.distance import NearestPairs
 from lato2.metrics.sampling import MeshLike, as_triangles, normalize_unit_box, sample_surface
+from lato2.metrics.scores import Scores
 from lato2.utils.seeding import rng_for
 
 
 @dataclass(frozen=True)
-class SurfaceScores:
+class SurfaceScores(Scores):
     cd_l1: float
     cd_l2: float
     hd: float
     nc: float
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def _abs_cos(n_src: np.ndarray, n_dst: np.ndarray, idx: np.ndarray) -> float:

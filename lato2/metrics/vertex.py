@@ -9,28 +9,26 @@ empty set), which JSON writers must treat as a failed reconstruction.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from lato2.grid import cell_centers, voxelize
 from lato2.metrics.distance import NearestPairs, as_points
+from lato2.metrics.scores import Scores
 from lato2.metrics.sets import set_prf
 
 _CUBE_TOL = 1e-9
 
 
 @dataclass(frozen=True)
-class VertexScores:
+class VertexScores(Scores):
     precision: float
     recall: float
     f1: float
     iou: float
     cd_l1: float
     hd: float
-
-    def as_dict(self) -> dict[str, float]:
-        return asdict(self)
 
 
 def cells_and_positions(x: np.ndarray, res: int, name: str) -> tuple[np.ndarray, np.ndarray]:

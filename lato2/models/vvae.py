@@ -33,6 +33,11 @@ from lato2.models.vvae_targets import VertexTargets
 from lato2.sparse import SparseSubdivide, SparseTensor
 from lato2.sparse.tensor import voxel_keys
 
+# Initial posterior log-variance. With the default 0 the sampled latent starts as unit noise
+# over a near-zero mean and the decoder sees no signal for the first hundreds of steps; a
+# small KL weight then barely pulls it back. Starting near-deterministic lets pruning learn.
+INIT_LOGVAR = -6.0
+
 
 @dataclass
 class Posterior:
@@ -123,6 +128,9 @@ class VVAE(nn.Module):
         self.encoder = transformer(c.enc_depth, c.width, c.heads, c.mlp_ratio, window)
         self.enc_norm = nn.LayerNorm(c.width)
         self.to_latent = nn.Linear(c.width, 2 * c.latent_channels)
+        with torch.no_grad():  # start with little posterior noise (std e^-3): see INIT_LOGVAR
+            self.to_latent.weight[c.latent_channels :].zero_()
+            self.to_latent.bias[c.latent_channels :].fill_(INIT_LOGVAR)
 
         self.from_latent = nn.Linear(c.latent_channels, c.width)
         self.dec_pos = PosEmbed(c.width)

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lato2.topology.edges import check_edges
+
 
 @dataclass(frozen=True)
 class Graph:
@@ -70,18 +72,7 @@ def build_graph(num_vertices: int, edges: np.ndarray, prob: np.ndarray | None = 
     Raises ``ValueError`` on a wrong shape, an out-of-range index, a self-loop, or a probability
     outside [0, 1]: a face set built from such input would be silently wrong.
     """
-    e = np.asarray(edges)
-    if e.size == 0:
-        e = np.zeros((0, 2), np.int64)
-    if e.ndim != 2 or e.shape[1] != 2:
-        raise ValueError(f"edges must have shape [E,2], got {e.shape}")
-    if not np.issubdtype(e.dtype, np.integer):
-        raise ValueError(f"edges must hold integers, got dtype {e.dtype}")
-    e = e.astype(np.int64)
-    if len(e) and (e.min() < 0 or e.max() >= num_vertices):
-        raise ValueError(f"edge index out of range for {num_vertices} vertices")
-    if (e[:, 0] == e[:, 1]).any():
-        raise ValueError("edges contain a self-loop (i, i)")
+    e = check_edges(edges, num_vertices)
     if prob is None:
         p = np.ones(len(e))
     else:

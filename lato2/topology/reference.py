@@ -1,8 +1,9 @@
 """Ground-truth polygon meshes for scoring face recovery.
 
-OBJ keeps its authored polygons (``lato2.mesh.obj.load_obj``). GLB/glTF are triangle-only and
-split vertices at attribute seams, so they are welded by exact position first: otherwise the
-edges of one triangle would not touch its neighbours and no cycle could close across a seam.
+OBJ keeps its authored polygons (``lato2.mesh.load_mesh``). GLB/glTF are triangle-only and
+split vertices at attribute seams, so they are welded by exact position first
+(``PolyMesh.welded``): otherwise the edges of one triangle would not touch its neighbours and
+no cycle could close across a seam.
 """
 
 from __future__ import annotations
@@ -11,8 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from lato2.mesh.obj import load_obj
+from lato2.mesh.io import TRIANGLE_FORMATS, load_mesh
 from lato2.mesh.polymesh import PolyMesh
+from lato2.metrics.sets import canonical_polygon
 
 MESH_SUFFIXES = (".obj", ".glb", ".gltf")
 
@@ -21,15 +23,10 @@ def load_reference(path: str | Path) -> PolyMesh:
     """The mesh at ``path`` with position-welded vertices (GLB/glTF) and its polygons."""
     path = Path(path)
     suffix = path.suffix.lower()
-    if suffix == ".obj":
-        return load_obj(path)
-    if suffix in (".glb", ".gltf"):
-        import trimesh
-
-        tm = trimesh.load(path, force="mesh", process=False)
-        verts, inv = np.unique(np.asarray(tm.vertices), axis=0, return_inverse=True)
-        return PolyMesh.from_triangles(verts, inv.reshape(-1)[np.asarray(tm.faces)])
-    raise ValueError(f"unsupported mesh file {path} (expected one of {MESH_SUFFIXES})")
+    if suffix not in MESH_SUFFIXES:
+        raise ValueError(f"unsupported mesh file {path} (expected one of {MESH_SUFFIXES})")
+    mesh = load_mesh(path)
+    return mesh.welded() if suffix in TRIANGLE_FORMATS else mesh
 
 
 def reference_polygons(mesh: PolyMesh) -> list[list[int]]:
@@ -42,10 +39,7 @@ def reference_polygons(mesh: PolyMesh) -> list[list[int]]:
             q = q[:-1]
         if len(q) < 3 or len(np.unique(q)) < len(q):
             continue
-        r = int(np.argmin(q))
-        rot = np.roll(q, -r)
-        key = tuple(rot.tolist()) if rot[1] < rot[-1] else tuple([rot[0], *rot[:0:-1].tolist()])
-        out.setdefault(key, q.tolist())
+        out.setdefault(canonical_polygon(q), q.tolist())
     return list(out.values())
 
 

@@ -3,6 +3,8 @@
 ``train_tvae`` writes into ``out``: ``model.json`` + ``model.safetensors`` (final weights, EMA
 when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss curves),
 ``metrics.json`` (val split, `METRIC_KEYS` + ``num_meshes``) and ``val_wireframes.png``.
+With ``calibrate_meshes`` the saved model's threshold is the one that maximises edge F1 on
+that many *train* meshes (`lato2.topology.tvae_calibrate`), chosen before val is scored.
 
 Training candidates (positives, kNN hard negatives, random pairs) are drawn inside the loss
 from the global torch RNG, which the trainer seeds, checkpoints and restores: a resumed run
@@ -26,10 +28,11 @@ from lato2.config import Params
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.config.tvae import TVAEConfig
 from lato2.data.store import SampleStore, open_store
-from lato2.models.io import load_model
+from lato2.models.io import load_model, save_model
 from lato2.models.topo_batch import collate_meshes
 from lato2.models.tvae import TVAE
 from lato2.models.tvae import loss_fn as tvae_loss_fn
+from lato2.topology.tvae_calibrate import calibrate_threshold
 from lato2.topology.tvae_eval import evaluate_meshes, mean_scores
 from lato2.topology.tvae_plot import wireframe_png
 from lato2.train import LossFn, fit
@@ -155,6 +158,12 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     model = result.model
     if result.steps_per_s:
         log.info("train-tvae: %.3f train steps/s", result.steps_per_s)
+    if cfg.calibrate_meshes:
+        picked = data.index[:: max(1, len(data.index) // cfg.calibrate_meshes)]
+        t = calibrate_threshold(model, store, picked[: cfg.calibrate_meshes])
+        model.config = model.config.model_copy(update={"threshold": t})
+        save_model(model, out, "model")  # the checkpoint carries the threshold it was scored at
+        log.info("train-tvae: threshold %.3f (best mean edge F1 on train meshes)", t)
     results = evaluate_meshes(model, store, val, params)
     metrics = mean_scores(results)
     write_json(out / METRICS_FILE, metrics)

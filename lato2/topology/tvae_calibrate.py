@@ -1,0 +1,56 @@
+"""Pick the edge threshold on *training* meshes, never on val.
+
+At CPU scale the edge probabilities are not calibrated (true edges often score 0.5-0.8, far
+pairs sit just under 0.5), so a fixed 0.5 is arbitrary. This scores every candidate pair of
+a few train meshes once, then takes the threshold that maximises their mean edge F1.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from lato2.data.store import SampleStore
+from lato2.models.tvae import TVAE
+from lato2.topology.knn import pair_keys
+
+_FLOOR = 0.02  # pairs below this are never kept, so they need not be stored
+GRID = np.round(np.arange(0.05, 0.96, 0.025), 3)
+
+
+def mesh_f1_curve(probs: np.ndarray, is_edge: np.ndarray, num_true: int) -> np.ndarray:
+    """Edge F1 of one mesh at every threshold of `GRID`, from the kept pairs' probabilities
+    and whether each is a true edge (``num_true`` true edges in all)."""
+    kept = probs[:, None] >= GRID[None]
+    tp = (kept & is_edge[:, None]).sum(0)
+    pred = kept.sum(0)
+    return 2.0 * tp / np.maximum(pred + num_true, 1)
+
+
+def best_threshold(curves: Sequence[np.ndarray]) -> float:
+    """The `GRID` threshold with the highest mean F1 (the lowest one on ties)."""
+    if not curves:
+        raise ValueError("no meshes to calibrate the threshold on")
+    return float(GRID[int(np.argmax(np.mean(curves, axis=0)))])
+
+
+@torch.no_grad()
+def calibrate_threshold(model: TVAE, store: SampleStore, indices: Sequence[int]) -> float:
+    """Best mean-F1 threshold of ``model`` (its own pair mode) over store items ``indices``."""
+    model.eval()
+    low = model.config.model_copy(update={"threshold": _FLOOR})
+    saved, model.config = model.config, low
+    curves = []
+    try:
+        for i in indices:
+            item = store.get(int(i), keys=("vertices", "edges"))
+            v, e = np.asarray(item["vertices"]), np.asarray(item["edges"], np.int64)
+            pred = model.reconstruct(v, e)
+            got, n = pred.edges.cpu().numpy(), len(v)
+            is_edge = np.isin(pair_keys(got[:, 0], got[:, 1], n), pair_keys(e[:, 0], e[:, 1], n))
+            curves.append(mesh_f1_curve(pred.probs.cpu().numpy(), is_edge, len(e)))
+    finally:
+        model.config = saved
+    return best_threshold(curves)
