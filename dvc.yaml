@@ -96,9 +96,6 @@ stages:
           cache: false
     metrics:
       - build/vvae/metrics.json
-    plots:
-      - build/vvae/live/plots/metrics:
-          x: step
 
   train-tvae:
     cmd: lato2 train-tvae --store build/samples --out build/tvae --params params.yaml
@@ -133,6 +130,11 @@ stages:
           cache: false
     metrics:
       - build/tvae/metrics.json
-    plots:
-      - build/tvae/live/plots/metrics:
-          x: step
+
+# Training curves (dvclive). Top-level, so they are not outputs themselves: the live/ folders
+# are persistent stage outputs, kept across reruns for resume.
+plots:
+  - build/vvae/live/plots/metrics:
+      x: step
+  - build/tvae/live/plots/metrics:
+      x: step

@@ -122,6 +122,7 @@ tvae:
   rope: true
   edge_hidden: 128
   edge_depth: 1
+  edge_rank: 32
   edge_coord_scale: 32.0
   deterministic: false
   dense_mask_max_n: 4096

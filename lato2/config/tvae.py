@@ -34,6 +34,7 @@ class TVAEConfig(Section):
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
+    edge_rank: int = Field(32, ge=0)  # symmetric bilinear pair term (0 = the paper's head)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(32.0, ge=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
@@ -82,6 +83,7 @@ class TVAEConfig(Section):
             dec_depth=6,
             latent_dim=16,
             edge_hidden=256,
-            edge_coord_scale=0.0,  # the paper's head sees the decoder states only
+            edge_coord_scale=0.0,  # the paper's head: decoder states only, MLP only
+            edge_rank=0,
         )
         return cls(**{**sizes, **overrides})

@@ -3,6 +3,13 @@
 ``logit(i,j) = (f(h_i ⊕ h_j) + f(h_j ⊕ h_i)) / 2`` where f is an MLP. Its first layer
 ``W[h_i; h_j] + b = A h_i + B h_j + b`` is split, so ``P = A h + b`` and ``Q = B h`` are
 computed once per vertex and a pair costs an add plus the small remaining layers.
+
+``rank > 0`` adds a symmetric bilinear term ``<U h_i, V h_j> + <V h_i, U h_j>`` (not in the
+paper). The additive first layer has no multiplicative pair interaction; a small model then
+cannot test "is x_j - x_i one of the offsets my latent encodes", while a dot product of
+per-vertex (RoPE-like, position-modulated) features can. All-pairs it is one GEMM per block.
+The projections carry it in their last ``rank`` columns: ``P = [A h + b | U h]``,
+``Q = [B h | V h]``, so row slices of P and Q keep working as before.
 The activation is ReLU: it runs in place, which matters when all N^2/2 pairs are scored.
 """
 
@@ -16,17 +23,22 @@ _BLOCK_FLOATS = 1 << 18  # pre-activation block for all-pairs scoring: ~1 MiB, c
 
 
 class EdgeHead(nn.Module):
-    def __init__(self, dim: int, hidden: int = 256, depth: int = 1) -> None:
+    def __init__(self, dim: int, hidden: int = 256, depth: int = 1, rank: int = 0) -> None:
         super().__init__()
-        self.in_dim = dim
-        self.proj_i = nn.Linear(dim, hidden)  # A (and the bias b)
-        self.proj_j = nn.Linear(dim, hidden, bias=False)  # B
+        self.in_dim, self.width, self.rank = dim, hidden, rank
+        self.proj_i = nn.Linear(dim, hidden + rank)  # A | U (the bias b on A only)
+        self.proj_j = nn.Linear(dim, hidden + rank, bias=False)  # B | V
         self.hidden = nn.ModuleList(nn.Linear(hidden, hidden) for _ in range(depth - 1))
         self.out = nn.Linear(hidden, 1)
 
     def project(self, h: Tensor) -> tuple[Tensor, Tensor]:
-        """Per-vertex halves of the first layer: ``(A h + b, B h)``."""
+        """Per-vertex halves of the first layer: ``(A h + b | U h, B h | V h)``."""
         return self.proj_i(h), self.proj_j(h)
+
+    def _bilinear(self, pa: Tensor, qa: Tensor, pb: Tensor, qb: Tensor) -> Tensor:
+        """``<U h_a, V h_b> + <V h_a, U h_b>`` of matched rows (0 when rank is 0)."""
+        w = self.width
+        return (pa[:, w:] * qb[:, w:]).sum(-1) + (qa[:, w:] * pb[:, w:]).sum(-1)
 
     def score(self, s: Tensor) -> Tensor:
         """The layers after the first, on pre-activations ``s = A h_i + B h_j + b``."""
@@ -48,28 +60,33 @@ class EdgeHead(nn.Module):
         Column blocks keep the ``[r, c, hidden]`` pre-activation in cache and reuse one
         buffer; this is what makes all-pairs decoding memory-bound rather than GEMM-bound.
         """
-        r, c, k = p_rows.shape[0], p_cols.shape[0], p_rows.shape[1]
+        w = self.width
+        r, c, k = p_rows.shape[0], p_cols.shape[0], w
         rs = min(r, 16)
         cs = max(1, _BLOCK_FLOATS // (k * rs))
         out = p_rows.new_empty(r, c)
         buf = p_rows.new_empty(rs, min(cs, c), k)
         for r0 in range(0, r, rs):
             r1 = min(r, r0 + rs)
-            pr, qr = p_rows[r0:r1, None], q_rows[r0:r1, None]
+            pr, qr = p_rows[r0:r1, None, :w], q_rows[r0:r1, None, :w]
             for c0 in range(0, c, cs):
                 c1 = min(c, c0 + cs)
                 blk = buf[: r1 - r0, : c1 - c0]
-                torch.add(pr, q_cols[None, c0:c1], out=blk)
+                torch.add(pr, q_cols[None, c0:c1, :w], out=blk)
                 ij = self._score_inplace(blk)
-                torch.add(qr, p_cols[None, c0:c1], out=blk)
+                torch.add(qr, p_cols[None, c0:c1, :w], out=blk)
                 out[r0:r1, c0:c1] = 0.5 * (ij + self._score_inplace(blk))
+        if self.rank:
+            out += p_rows[:, w:] @ q_cols[:, w:].T + q_rows[:, w:] @ p_cols[:, w:].T
         return out
 
     def pair_logits(self, p: Tensor, q: Tensor, a: Tensor, b: Tensor) -> Tensor:
-        """Logits of pairs (a, b) given flat projections ``p, q`` of shape ``[T,hidden]``."""
-        both = self.score(torch.cat([p[a] + q[b], p[b] + q[a]]))
-        m = a.shape[0]
-        return 0.5 * (both[:m] + both[m:])
+        """Logits of pairs (a, b) given flat projections ``p, q`` of shape ``[T,hidden+rank]``."""
+        pa, qa, pb, qb = p[a], q[a], p[b], q[b]
+        w, m = self.width, a.shape[0]
+        both = self.score(torch.cat([pa[:, :w] + qb[:, :w], pb[:, :w] + qa[:, :w]]))
+        mlp = 0.5 * (both[:m] + both[m:])
+        return mlp + self._bilinear(pa, qa, pb, qb) if self.rank else mlp
 
     def forward(self, h: Tensor, pairs: Tensor) -> Tensor:
         """Logits ``[M]`` for ``pairs [M,3]`` rows ``(batch, i, j)`` over ``h [B,N,D]``.
@@ -92,8 +109,14 @@ class EdgeHead(nn.Module):
 
         Same weights and same maths as `pair_logits`; used by tests and bench_pairs.py.
         """
-        w = torch.cat([self.proj_i.weight, self.proj_j.weight], dim=1)
+        k, wi, wj, bias = self.width, self.proj_i.weight, self.proj_j.weight, self.proj_i.bias
+        w = torch.cat([wi[:k], wj[:k]], dim=1)
         both = torch.cat([torch.cat([h[a], h[b]], -1), torch.cat([h[b], h[a]], -1)])
-        out = self.score(F.linear(both, w, self.proj_i.bias))
+        out = self.score(F.linear(both, w, bias[:k]))
         m = a.shape[0]
-        return 0.5 * (out[:m] + out[m:])
+        mlp = 0.5 * (out[:m] + out[m:])
+        if not self.rank:
+            return mlp
+        u_a, u_b = F.linear(h[a], wi[k:], bias[k:]), F.linear(h[b], wi[k:], bias[k:])
+        v_a, v_b = F.linear(h[a], wj[k:]), F.linear(h[b], wj[k:])
+        return mlp + (u_a * v_b).sum(-1) + (v_a * u_b).sum(-1)

@@ -60,7 +60,7 @@ class TVAE(nn.Module):
         self.decoder = blocks(c.dec_depth)
         self.dec_norm = nn.LayerNorm(c.width)
         self.edge_head = EdgeHead(
-            c.width + (3 if c.edge_coord_scale else 0), c.edge_hidden, c.edge_depth
+            c.width + (3 if c.edge_coord_scale else 0), c.edge_hidden, c.edge_depth, c.edge_rank
         )
 
     # ------------------------------------------------------------------ the model
