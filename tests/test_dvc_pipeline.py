@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -63,10 +64,28 @@ def test_push_clone_pull_is_byte_identical(project: Path, tmp_path: Path) -> Non
     run(["git", "clone", "-q", str(project), str(clone)], tmp_path)
     # git carries only DVC's .gitignore files under build/; the artifacts come from the remote
     assert {p.name for p in (clone / "build").rglob("*") if p.is_file()} == {".gitignore"}
-    dvc("pull", cwd=clone)
+    dvc("pull", *DATA_STAGES, cwd=clone)
     assert tree_bytes(clone / "build") == tree_bytes(project / "build")
-    status = dvc("status", cwd=clone)
+    status = dvc("status", *DATA_STAGES, cwd=clone)
     assert "up to date" in status, status
     out = dvc("repro", *DATA_STAGES, cwd=clone)
     assert "Running stage" not in out, out
     shutil.rmtree(clone)
+
+
+def test_training_stages_run_and_resume_as_noop(project: Path) -> None:
+    """The whole DAG wires up: train-vvae and train-tvae run (a few steps), then skip."""
+    params = yaml.safe_load((project / "params.yaml").read_text())
+    for model in ("vvae", "tvae"):
+        params[model]["train"].update(max_steps=2, checkpoint_every=1, warmup_steps=0)
+        params[model]["plot_meshes"] = 1
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    out = dvc("repro", cwd=project)
+    assert "Running stage 'train-vvae'" in out and "Running stage 'train-tvae'" in out
+    for model in ("vvae", "tvae"):
+        metrics = json.loads((project / "build" / model / "metrics.json").read_text())
+        assert metrics["num_meshes"] >= 1
+        assert (project / "build" / model / "checkpoints").is_dir()  # persisted for resume
+    assert "Running stage" not in dvc("repro", cwd=project)
+    for model in ("vvae", "tvae"):  # the curves `dvc plots show` draws
+        assert (project / "build" / model / "live/plots/metrics/train/loss.tsv").is_file()

@@ -192,7 +192,7 @@ def test_batch_with_padding_equals_each_mesh_alone_and_chunked_attention_agrees(
 # ---------------------------------------------------------------------------- edge head
 def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> None:
     torch.manual_seed(4)
-    model = TVAE(TVAEConfig(**{**TINY, "edge_depth": 2}))
+    model = TVAE(TVAEConfig(**{**TINY, "edge_depth": 2, "edge_rank": 4}))
     h = torch.randn(2, 9, model.edge_head.in_dim)
     ij = torch.combinations(torch.arange(9), 2)
     b = torch.randint(2, (len(ij), 1))
@@ -207,7 +207,7 @@ def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> Non
 
 def test_chunked_all_pairs_decoding_equals_unchunked() -> None:
     torch.manual_seed(5)
-    head = TVAE(TVAEConfig(**TINY)).edge_head
+    head = TVAE(TVAEConfig(**TINY, edge_rank=4)).edge_head  # the bilinear term included
     h = torch.randn(23, head.in_dim)
     ref = decode_all_pairs(head, h, threshold=1e-9, chunk_size=10**6)
     assert len(ref.edges) == ref.num_scored == 23 * 22 // 2

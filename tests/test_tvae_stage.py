@@ -28,9 +28,10 @@ from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology import tvae_stage
 from lato2.topology.pairs import PairScores
+from lato2.topology.tvae_calibrate import GRID
 from lato2.topology.tvae_eval import METRIC_KEYS, NO_SURFACE, score_mesh
 from lato2.topology.tvae_plot import edge_classes
-from lato2.topology.tvae_stage import TopoDataset, train_tvae
+from lato2.topology.tvae_stage import TopoDataset, load_tvae, train_tvae
 from pipeline.cli import app
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
@@ -197,6 +198,8 @@ def test_train_tvae_end_to_end_then_resume_without_retraining(
     assert metrics["num_meshes"] == len(open_store(train_store).indices("val"))
     assert all(0.0 <= metrics[k] <= 1.0 for k in METRIC_KEYS if k.startswith(("edge", "face")))
     assert (out / "model.json").is_file() and (out / "checkpoints" / "last").is_dir()
+    # the saved threshold was picked on train meshes, from the calibration grid
+    assert load_tvae(out).config.threshold in GRID.tolist()
     assert list((out / "live").rglob("*.tsv")), "no dvclive curves"
     png = (out / "val_wireframes.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
