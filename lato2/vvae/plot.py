@@ -7,14 +7,12 @@ depend only on the inputs.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from lato2.grid import cell_centers
+from lato2.utils.figures import new_figure, png_bytes, unit_axes
 from lato2.vvae.evaluate import MeshResult
 
 COLUMNS = 4
@@ -33,30 +31,14 @@ def _split(pred: np.ndarray, gt: np.ndarray) -> dict[str, np.ndarray]:
 
 def reconstruction_png(results: Sequence[MeshResult], res: int, dpi: int = 80) -> bytes:
     rows = max(1, -(-len(results) // COLUMNS))
-    fig = Figure(figsize=(3.2 * COLUMNS, 3.4 * rows))
-    FigureCanvasAgg(fig)
+    fig = new_figure(3.2 * COLUMNS, 3.4 * rows)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.86, wspace=0.0, hspace=0.15)
     for k, r in enumerate(results):
-        ax = fig.add_subplot(rows, COLUMNS, k + 1, projection="3d")
+        title = f"{r.id[:40]}\nF1 {r.scores['vertex_f1']:.3f}"
+        ax = unit_axes(fig, rows, COLUMNS, k + 1, title)
         for name, cells in _split(r.pred_cells, r.gt_cells).items():
             if len(cells):
                 xyz = cell_centers(cells, res)
                 ax.scatter(xyz[:, 0], xyz[:, 1], xyz[:, 2], s=1.5, c=COLOURS[name], label=name)
-        for set_lim in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
-            set_lim(-0.5, 0.5)
-        ax.set_box_aspect((1, 1, 1), zoom=1.3)
-        ax.view_init(elev=22, azim=-60)
-        ax.set_axis_off()
-        ax.set_title(f"{r.id[:40]}\nF1 {r.scores['vertex_f1']:.3f}", fontsize=7)
-    fig.text(
-        0.5,
-        0.97,
-        "gray: correct   yellow: missing   red: false positive",
-        ha="center",
-        fontsize=9,
-    )
-    if not results:
-        fig.text(0.5, 0.5, "no meshes", ha="center")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    return buf.getvalue()
+    legend = "gray: correct   yellow: missing   red: false positive"
+    return png_bytes(fig, dpi, legend=legend, empty=not results)

@@ -20,9 +20,9 @@ from lato2.data.store import SampleStore, open_store
 from lato2.models.io import load_model
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
-from lato2.topology.tvae_stage import torch_threads
 from lato2.train import fit
 from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
 from lato2.vvae.evaluate import evaluate_meshes, mean_scores
 from lato2.vvae.plot import reconstruction_png
