@@ -123,13 +123,13 @@ tvae:
   edge_hidden: 128
   edge_depth: 1
   edge_rank: 0
-  edge_coord_scale: 32.0
+  edge_coord_scale: 0.0
   deterministic: false
   dense_mask_max_n: 4096
   knn_k: 16
-  num_random_negatives: 32
+  num_random_negatives: 8
   kl_weight: 0.0001
-  neg_weight: 10.0
+  neg_weight: 1.0
   threshold: 0.5
   chunk_size: 65536
   pair_mode: all
@@ -149,7 +149,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 1000
+    max_steps: 1200
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

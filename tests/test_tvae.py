@@ -20,7 +20,7 @@ from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask
 from lato2.models.topo_batch import TopoBatch, collate_meshes
 from lato2.models.tvae import TVAE, loss_fn
-from lato2.models.vertex_embed import quantize
+from lato2.models.vertex_embed import dequantize, quantize
 from lato2.topology import recover_faces
 from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
@@ -203,6 +203,15 @@ def test_edge_head_is_exactly_symmetric_and_equals_the_unfactorised_mlp() -> Non
     flat = h.reshape(-1, h.shape[-1])
     naive = model.edge_head.naive_logits(flat, b[:, 0] * 9 + ij[:, 0], b[:, 0] * 9 + ij[:, 1])
     torch.testing.assert_close(lf, naive, atol=1e-5, rtol=1e-5)
+
+
+def test_edge_coord_features_are_the_scaled_binned_coordinates() -> None:
+    v, e = grid_mesh()
+    model = TVAE(TVAEConfig(**TINY, edge_coord_scale=8.0)).eval()
+    h = model(batch_of(v, e)).h[0]
+    assert h.shape[-1] == model.edge_head.in_dim == TINY["width"] + 3
+    centres = dequantize(quantize(torch.from_numpy(v).float(), 1024), 1024)  # in [-1, 1]
+    torch.testing.assert_close(h[:, -3:], 4.0 * centres)
 
 
 def test_chunked_all_pairs_decoding_equals_unchunked() -> None:

@@ -26,9 +26,10 @@ from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
+from lato2.models.tvae import TVAE
 from lato2.topology import tvae_stage
 from lato2.topology.pairs import PairScores
-from lato2.topology.tvae_calibrate import GRID
+from lato2.topology.tvae_calibrate import GRID, calibrate_threshold
 from lato2.topology.tvae_eval import METRIC_KEYS, NO_SURFACE, score_mesh
 from lato2.topology.tvae_plot import edge_classes
 from lato2.topology.tvae_stage import TopoDataset, load_tvae, train_tvae
@@ -36,6 +37,7 @@ from pipeline.cli import app
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
 SHARED = Path("/work/shared/meshes")
+CALIBRATED = 0.3125  # off the calibration grid, so it can only come from the patch
 TINY = dict(width=32, heads=2, enc_depth=2, dec_depth=2, fourier_width=24, edge_hidden=16)
 TRAIN = dict(max_steps=4, batch_size=1, warmup_steps=0, checkpoint_every=2, progress=False)
 STABLE_KEYS = {*METRIC_KEYS, "num_meshes"}
@@ -184,6 +186,22 @@ def _bytes(out: Path) -> dict[str, bytes]:
     }
 
 
+def test_calibrated_threshold_is_a_grid_point_and_leaves_the_model_alone(stores) -> None:
+    train_store, _, _ = stores
+    store = open_store(train_store)
+    torch.manual_seed(0)
+    model = TVAE(TVAEConfig(**TINY))
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    t = calibrate_threshold(model, store, store.indices("train").tolist())
+    assert t in GRID.tolist()
+    assert model.config.threshold == TVAEConfig(**TINY).threshold
+    assert all(torch.equal(before[k], v) for k, v in model.state_dict().items())
+    retuned = model.with_inference(threshold=t)
+    assert retuned.config.threshold == t
+    with pytest.raises(ValueError, match="inference knobs"):
+        model.with_inference(width=8)
+
+
 @pytest.mark.slow
 def test_train_tvae_end_to_end_then_resume_without_retraining(
     stores, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
@@ -191,6 +209,7 @@ def test_train_tvae_end_to_end_then_resume_without_retraining(
     train_store, _, salt = stores
     out = tmp_path / "tvae"
     params = _params(salt)
+    monkeypatch.setattr(tvae_stage, "calibrate_threshold", lambda *_: CALIBRATED)
     metrics = train_tvae(train_store, out, params)
     on_disk = json.loads((out / "metrics.json").read_text())
     assert on_disk == metrics and set(metrics) == STABLE_KEYS
@@ -198,8 +217,8 @@ def test_train_tvae_end_to_end_then_resume_without_retraining(
     assert metrics["num_meshes"] == len(open_store(train_store).indices("val"))
     assert all(0.0 <= metrics[k] <= 1.0 for k in METRIC_KEYS if k.startswith(("edge", "face")))
     assert (out / "model.json").is_file() and (out / "checkpoints" / "last").is_dir()
-    # the saved threshold was picked on train meshes, from the calibration grid
-    assert load_tvae(out).config.threshold in GRID.tolist()
+    # the saved model carries the threshold calibrated on train meshes (here: patched)
+    assert load_tvae(out).config.threshold == CALIBRATED
     assert list((out / "live").rglob("*.tsv")), "no dvclive curves"
     png = (out / "val_wireframes.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n"

@@ -14,7 +14,7 @@ from lato2.config.train import TrainConfig
 _TVAE_TRAIN = TrainConfig(
     lr=2e-3,
     batch_size=2,
-    max_steps=1000,
+    max_steps=1200,
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
@@ -36,14 +36,14 @@ class TVAEConfig(Section):
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
     edge_rank: int = Field(0, ge=0)  # symmetric bilinear pair term (0 = the paper's head)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
-    edge_coord_scale: float = Field(32.0, ge=0)
+    edge_coord_scale: float = Field(0.0, ge=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
     # training candidates (lato2.topology.candidates)
     knn_k: int = Field(16, ge=0)  # hard negatives: nearest non-adjacent vertices per vertex
-    num_random_negatives: int = Field(32, ge=0)  # easy negatives: uniform pairs *per vertex*
+    num_random_negatives: int = Field(8, ge=0)  # easy negatives: uniform pairs *per vertex*
     kl_weight: float = Field(1e-4, ge=0)
-    neg_weight: float = Field(10.0, gt=0)  # scale of the ASL negative term (see losses.py)
+    neg_weight: float = Field(1.0, gt=0)  # scale of the ASL negative term (see losses.py)
     # inference (lato2.topology.pairs)
     threshold: float = Field(0.5, gt=0, lt=1)  # keep pairs with probability >= threshold
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)

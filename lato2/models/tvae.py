@@ -122,6 +122,21 @@ class TVAE(nn.Module):
         return tvae_loss(self(batch, generator=generator), batch, self.config)
 
     # ------------------------------------------------------------------ inference
+    INFERENCE_KNOBS = frozenset({"threshold", "pair_mode", "infer_knn_k", "chunk_size"})
+
+    def with_inference(self, **updates: object) -> TVAE:
+        """A copy with other decoding knobs (threshold, pair mode) and the same weights.
+
+        Saved models record their constructor config, so a retuned threshold must live in a
+        new model's config to reach the checkpoint."""
+        bad = set(updates) - self.INFERENCE_KNOBS
+        if bad:
+            raise ValueError(f"not inference knobs (they change the weights): {sorted(bad)}")
+        cfg = TVAEConfig.model_validate({**self.config.model_dump(), **updates})
+        new = TVAE(cfg).to(next(self.parameters()).device)
+        new.load_state_dict(self.state_dict())
+        return new.train(self.training)
+
     @torch.no_grad()
     def reconstruct(self, vertices: np.ndarray | Tensor, edges: np.ndarray | Tensor) -> PairScores:
         """Encode one mesh's connectivity, decode it back (mean latent), per the config's

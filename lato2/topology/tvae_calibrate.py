@@ -39,18 +39,13 @@ def best_threshold(curves: Sequence[np.ndarray]) -> float:
 @torch.no_grad()
 def calibrate_threshold(model: TVAE, store: SampleStore, indices: Sequence[int]) -> float:
     """Best mean-F1 threshold of ``model`` (its own pair mode) over store items ``indices``."""
-    model.eval()
-    low = model.config.model_copy(update={"threshold": _FLOOR})
-    saved, model.config = model.config, low
+    low = model.with_inference(threshold=_FLOOR).eval()
     curves = []
-    try:
-        for i in indices:
-            item = store.get(int(i), keys=("vertices", "edges"))
-            v, e = np.asarray(item["vertices"]), np.asarray(item["edges"], np.int64)
-            pred = model.reconstruct(v, e)
-            got, n = pred.edges.cpu().numpy(), len(v)
-            is_edge = np.isin(pair_keys(got[:, 0], got[:, 1], n), pair_keys(e[:, 0], e[:, 1], n))
-            curves.append(mesh_f1_curve(pred.probs.cpu().numpy(), is_edge, len(e)))
-    finally:
-        model.config = saved
+    for i in indices:
+        item = store.get(int(i), keys=("vertices", "edges"))
+        v, e = np.asarray(item["vertices"]), np.asarray(item["edges"], np.int64)
+        pred = low.reconstruct(v, e)
+        got, n = pred.edges.cpu().numpy(), len(v)
+        is_edge = np.isin(pair_keys(got[:, 0], got[:, 1], n), pair_keys(e[:, 0], e[:, 1], n))
+        curves.append(mesh_f1_curve(pred.probs.cpu().numpy(), is_edge, len(e)))
     return best_threshold(curves)

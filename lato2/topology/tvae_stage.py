@@ -161,7 +161,7 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     if cfg.calibrate_meshes:
         picked = data.index[:: max(1, len(data.index) // cfg.calibrate_meshes)]
         t = calibrate_threshold(model, store, picked[: cfg.calibrate_meshes])
-        model.config = model.config.model_copy(update={"threshold": t})
+        model = model.with_inference(threshold=t)
         save_model(model, out, "model")  # the checkpoint carries the threshold it was scored at
         log.info("train-tvae: threshold %.3f (best mean edge F1 on train meshes)", t)
     results = evaluate_meshes(model, store, val, params)
