@@ -278,3 +278,13 @@ def test_ground_truth_edges_recover_faces_f1_bar(folder: Path) -> None:
         pytest.skip(f"no meshes in {folder}")
     f1 = _set_f1(folder)
     assert np.mean(f1) >= 0.99, f"mean face F1 {np.mean(f1):.4f} (min {min(f1):.4f})"
+
+
+def test_all_weak_edge_probabilities_neither_crash_nor_lose_faces() -> None:
+    """A T-VAE with a low decode threshold can return only edges below topo.weak_edge_prob;
+    such a graph once crashed in is_wedge (empty rotation system)."""
+    mesh = load_obj(ROOT / "data" / "raw" / "quaternius_animals_red_fox.obj")
+    v, e = mesh.vertices, mesh.edges()
+    weak = np.full(len(e), 0.45)
+    got = _canon(recover_faces(v, e, weak, max_face_sides=32))
+    assert got and got == _canon(recover_faces(v, e, None, max_face_sides=32))

@@ -42,7 +42,12 @@ def recover_candidates(
     if not np.isfinite(x).all():
         raise ValueError("vertices must be finite")
     g = build_graph(len(x), edges, edge_prob)
-    strong = g.subgraph(g.prob >= cfg.weak_edge_prob) if edge_prob is not None else g
+    # Weak edges are no chords and no rotation neighbours; when every edge is weak, the
+    # probabilities tell no edge from another, so the whole graph is used.
+    weak_all = edge_prob is not None and not (g.prob >= cfg.weak_edge_prob).any()
+    strong = (
+        g.subgraph(g.prob >= cfg.weak_edge_prob) if edge_prob is not None and not weak_all else g
+    )
     tri = triangles(g)
     blocks = [tri[~covered_triangles(x, g, tri)]]
     if max_face_sides >= 4:

@@ -154,5 +154,7 @@ def build_rotation(
 def is_wedge(rot: Rotation, slot_a: np.ndarray, slot_b: np.ndarray) -> np.ndarray:
     """True where slots ``a`` and ``b`` (same source vertex, -1 = missing) are consecutive."""
     ok = (slot_a >= 0) & (slot_b >= 0)
+    if not rot.succ.size:  # no slots at all (e.g. every edge weak): nothing is a wedge
+        return np.zeros(ok.shape, dtype=bool)
     sa, sb = np.maximum(slot_a, 0), np.maximum(slot_b, 0)
     return ok & ((rot.succ[sa] == sb) | (rot.succ[sb] == sa))
