@@ -73,6 +73,8 @@ stages:
       - lato2/sparse
       - lato2/vvae
       - lato2/train
+      - lato2/utils
+      - lato2/grid.py
       - lato2/metrics
       - lato2/data
       - lato2/config/vvae.py
@@ -105,6 +107,8 @@ stages:
       - lato2/models
       - lato2/topology
       - lato2/train
+      - lato2/utils
+      - lato2/grid.py
       - lato2/metrics
       - lato2/data
       - lato2/config/tvae.py

@@ -21,3 +21,12 @@ def params_or_exit(path: Path) -> Params:
     except ParamsError as exc:
         typer.secho(str(exc), err=True, fg=typer.colors.RED)
         raise typer.Exit(2) from None
+
+
+StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
+
+
+def fail(stage: str, exc: Exception) -> typer.Exit:
+    """Print a stage's error in red; the caller raises the returned exit (code 1)."""
+    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
+    return typer.Exit(1)

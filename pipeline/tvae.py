@@ -10,14 +10,7 @@ import typer
 
 from lato2.models.io import ModelIOError
 from lato2.topology.tvae_stage import eval_tvae, train_tvae
-from pipeline.common import ParamsOpt, params_or_exit
-
-StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
-
-
-def _fail(stage: str, exc: Exception) -> typer.Exit:
-    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
-    return typer.Exit(1)
+from pipeline.common import ParamsOpt, StoreOpt, fail, params_or_exit
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -38,7 +31,7 @@ def train(
     try:
         metrics = train_tvae(store, out, p)
     except (ValueError, FileNotFoundError) as exc:
-        raise _fail("train-tvae", exc) from None
+        raise fail("train-tvae", exc) from None
     if metrics:
         _echo("train-tvae", metrics, out)
 
@@ -60,7 +53,7 @@ def evaluate(
     try:
         metrics = eval_tvae(checkpoint, store, out, p, split)
     except (ValueError, FileNotFoundError, ModelIOError) as exc:
-        raise _fail("eval-tvae", exc) from None
+        raise fail("eval-tvae", exc) from None
     _echo("eval-tvae", metrics, out)
 
 

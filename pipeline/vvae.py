@@ -9,14 +9,7 @@ import typer
 
 from lato2.models.io import ModelIOError
 from lato2.vvae import eval_vvae, train_vvae
-from pipeline.common import ParamsOpt, params_or_exit
-
-StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
-
-
-def _fail(stage: str, exc: Exception) -> typer.Exit:
-    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
-    return typer.Exit(1)
+from pipeline.common import ParamsOpt, StoreOpt, fail, params_or_exit
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -36,7 +29,7 @@ def train(
     try:
         metrics = train_vvae(store, out, p)
     except (ValueError, FileNotFoundError) as exc:
-        raise _fail("train-vvae", exc) from None
+        raise fail("train-vvae", exc) from None
     if metrics:
         _echo("train-vvae", metrics, out)
 
@@ -50,7 +43,7 @@ def evaluate(
     try:
         metrics = eval_vvae(checkpoint, store, out)
     except (ValueError, FileNotFoundError, ModelIOError) as exc:
-        raise _fail("eval-vvae", exc) from None
+        raise fail("eval-vvae", exc) from None
     _echo("eval-vvae", metrics, out)
 
 

@@ -13,9 +13,7 @@ draws exactly what an uninterrupted one would, whatever the number of loader wor
 
 from __future__ import annotations
 
-import contextlib
 import logging
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +35,7 @@ from lato2.topology.tvae_eval import evaluate_meshes, mean_scores
 from lato2.topology.tvae_plot import wireframe_png
 from lato2.train import LossFn, fit
 from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.threads import torch_threads
 
 METRICS_FILE = "metrics.json"
 PLOT_FILE = "val_wireframes.png"
@@ -94,21 +93,6 @@ def make_loss_fn(cfg: TVAEConfig) -> LossFn:
         return tvae_loss_fn(net, topo)
 
     return loss_fn
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Run with ``n`` torch CPU threads (0: leave as is), then restore the old count.
-
-    On a small shared CPU two threads per process oversubscribe the cores; a T-VAE step
-    measured 10x slower with 2 threads than with 1 while other jobs ran."""
-    old = torch.get_num_threads()
-    if n:
-        torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
 
 
 def _val_indices(store: SampleStore) -> list[int]:
