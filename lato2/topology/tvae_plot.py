@@ -8,16 +8,15 @@ depend only on the inputs.
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from lato2.topology.knn import pair_keys
 from lato2.topology.tvae_eval import MeshResult
+from lato2.utils.figures import new_figure, png_bytes, unit_axes
 
 PAIRS_PER_ROW = 2  # meshes per row; each takes two panels
 COLOURS = {"correct": "#8c8c8c", "missing": "#ff8c00", "extra": "#d62728"}
@@ -31,47 +30,24 @@ def edge_classes(pred: np.ndarray, gt: np.ndarray, n: int) -> dict[str, np.ndarr
 
 
 def _panel(fig: Figure, pos: int, rows: int, v: np.ndarray, layers: dict, title: str) -> None:
-    ax = fig.add_subplot(rows, 2 * PAIRS_PER_ROW, pos, projection="3d")
+    ax = unit_axes(fig, rows, 2 * PAIRS_PER_ROW, pos, title)
     for name, edges in layers.items():
         if len(edges):
             segs = v[edges]  # [E,2,3]
             width = 0.3 if name == "correct" else 0.7
             ax.add_collection3d(Line3DCollection(segs, colors=COLOURS[name], linewidths=width))
-    for set_lim in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
-        set_lim(-0.5, 0.5)
-    ax.set_box_aspect((1, 1, 1), zoom=1.3)
-    ax.view_init(elev=22, azim=-60)
-    ax.set_axis_off()
-    ax.set_title(title, fontsize=7)
 
 
 def wireframe_png(results: Sequence[MeshResult], dpi: int = 80) -> bytes:
     """One (truth, reconstruction) panel pair per result; a placeholder text when empty."""
     rows = max(1, -(-len(results) // PAIRS_PER_ROW))
-    fig = Figure(figsize=(3.0 * 2 * PAIRS_PER_ROW, 3.2 * rows))
-    FigureCanvasAgg(fig)
+    fig = new_figure(3.0 * 2 * PAIRS_PER_ROW, 3.2 * rows)
     fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.9, wspace=0.0, hspace=0.15)
     for k, r in enumerate(results):
         classes = edge_classes(r.pred_edges, r.gt_edges, len(r.vertices))
         s = r.scores
         _panel(fig, 2 * k + 1, rows, r.vertices, {"correct": r.gt_edges}, f"{r.id[:36]}\ntruth")
-        _panel(
-            fig,
-            2 * k + 2,
-            rows,
-            r.vertices,
-            classes,
-            f"edge F1 {s['edge_f1']:.3f}  face F1 {s['face_f1']:.3f}\nreconstruction",
-        )
-    fig.text(
-        0.5,
-        0.97,
-        "gray: correct edge   orange: missing edge   red: extra edge",
-        ha="center",
-        fontsize=9,
-    )
-    if not results:
-        fig.text(0.5, 0.5, "no meshes", ha="center")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, metadata={"Software": None})
-    return buf.getvalue()
+        title = f"edge F1 {s['edge_f1']:.3f}  face F1 {s['face_f1']:.3f}\nreconstruction"
+        _panel(fig, 2 * k + 2, rows, r.vertices, classes, title)
+    legend = "gray: correct edge   orange: missing edge   red: extra edge"
+    return png_bytes(fig, dpi, legend=legend, empty=not results)
