@@ -35,7 +35,7 @@ synth:
   preview_count: 12
 sample:
   num_points: 8192
-  normalize_vdf: true
+  normalize_vdf: false
   meshes_per_shard: 64
   workers: 2
   zstd_level: 3
@@ -78,12 +78,18 @@ vvae:
   dec_max_channels: 64
   dec_blocks: 1
   cross_heads: 4
+  latent_skip: true
   prune_threshold: 0.5
+  prune_thresholds: []
+  calibrate_meshes: 16
   prune_prior: 0.01
   offset_head: true
-  vdf_downsample: true
+  vdf_downsample: false
   focal_weight: 1.0
   focal_level_weights: []
+  focal_gamma_neg: 4.0
+  focal_gamma_pos: 1.0
+  focal_clip: 0.05
   offset_weight: 1.0
   kl_weight: 1.0e-06
   backend: torch
@@ -100,8 +106,8 @@ vvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 250
-    checkpoint_every: 125
+    max_steps: 800
+    checkpoint_every: 200
     log_every: 10
     eval_every: 0
     num_workers: 0

@@ -3,6 +3,7 @@
 # 819,200 points per mesh, 1024^3 fine grid, 64^3 latent, the paper's widths; 8xH100.
 sample:
   num_points: 819200
+  normalize_vdf: true  # the release's unit displacements
   meshes_per_shard: 16
   workers: 16
 grid:
@@ -17,6 +18,7 @@ synth:
 # V-VAE: width 512, 8 heads, 32 latent channels (paper); depths and channels are ours, chosen
 # to give ~316M trainable parameters against the paper's ~320M (tests/test_config.py).
 vvae:
+  vdf_downsample: true  # the paper's encoder (off at the CPU scale, see params.yaml)
   point_width: 128
   enc_base_channels: 64
   enc_max_channels: 512

@@ -110,3 +110,16 @@ def test_non_json_args_fail_at_save(tmp_path):
     model._lato2_model_args = {"fn": print}  # what a non-JSON constructor argument looks like
     with pytest.raises(ModelIOError, match="not JSON"):
         model_config(model)
+
+
+def test_stale_optional_config_is_an_error_naming_the_key(tmp_path):
+    """A checkpoint saved by an older code version (an option since removed) must fail with
+    the key, not reach the model as a raw dict."""
+    from lato2.config.vvae import VVAEConfig
+    from lato2.models.vvae import VVAE
+
+    save_model(VVAE(VVAEConfig(width=16, heads=2), 16, 8), tmp_path)
+    doc = json.loads((tmp_path / "model.json").read_text())
+    doc["args"]["config"]["retired_option"] = True
+    with pytest.raises(ModelIOError, match="retired_option"):
+        build_model(doc)

@@ -13,6 +13,7 @@ from lato2.config import load_params
 from lato2.config.tvae import TVAEConfig
 from lato2.grid import voxelize
 from lato2.mesh.obj import load_obj
+from lato2.metrics.threshold import best_threshold, f1_curve
 from lato2.models import tvae as tvae_module
 from lato2.models.io import load_model, save_model
 from lato2.models.layers import Block, FourierEmbed, Rope3D, attend
@@ -24,7 +25,6 @@ from lato2.models.vertex_embed import dequantize, quantize
 from lato2.topology import recover_faces
 from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
-from lato2.topology.tvae_calibrate import best_threshold, mesh_f1_curve
 
 ROOT = Path(__file__).resolve().parents[1]
 FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
@@ -379,13 +379,13 @@ def test_threshold_calibration_picks_the_best_mean_f1_cut() -> None:
     # two true edges at 0.9 and 0.7, non-edges at 0.6, 0.5, 0.2: only a cut in (0.6, 0.7]
     # keeps both edges and nothing else; the lowest grid point there is 0.625
     probs = np.array([0.9, 0.7, 0.6, 0.5, 0.2])
-    curve = mesh_f1_curve(probs, np.array([True, True, False, False, False]), num_true=2)
+    curve = f1_curve(probs, np.array([True, True, False, False, False]), num_true=2)
     assert curve.max() == 1.0
     assert best_threshold([curve]) == pytest.approx(0.625)
     # a second mesh whose edge sits at 0.55 pulls the mean optimum below 0.6
-    other = mesh_f1_curve(np.array([0.55]), np.array([True]), num_true=1)
+    other = f1_curve(np.array([0.55]), np.array([True]), num_true=1)
     assert best_threshold([curve, other, other]) < 0.55
-    with pytest.raises(ValueError, match="no meshes"):
+    with pytest.raises(ValueError, match="no items"):
         best_threshold([])
 
 
@@ -441,3 +441,16 @@ def test_overfits_a_real_quad_mesh_to_edge_f1_one() -> None:
     faces = recover_faces(v, pred.edges.numpy(), pred.probs.numpy())
     authored = {frozenset(p.tolist()) for p in mesh.polygons() if len(p) <= 4}
     assert {frozenset(f) for f in faces} == authored
+
+
+def test_fresh_posterior_is_near_deterministic() -> None:
+    """z must carry signal from step 0 (see INIT_LOGVAR), else the decoder learns to ignore it."""
+    from lato2.models.tvae import INIT_LOGVAR
+
+    torch.manual_seed(0)
+    m = TVAE(TVAEConfig(width=32, heads=2, enc_depth=2, dec_depth=1, fourier_width=12))
+    v = torch.rand(10, 3).numpy() - 0.5
+    b = collate_meshes([(v, np.array([[0, 1], [1, 2], [2, 3]]))])
+    mu, logvar = m.encode(b)
+    assert torch.allclose(logvar, torch.full_like(logvar, INIT_LOGVAR))
+    assert float(mu.detach().abs().max()) > 0

@@ -26,10 +26,11 @@ from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
+from lato2.metrics.threshold import GRID
 from lato2.models.tvae import TVAE
 from lato2.topology import tvae_stage
 from lato2.topology.pairs import PairScores
-from lato2.topology.tvae_calibrate import GRID, calibrate_threshold
+from lato2.topology.tvae_calibrate import calibrate_threshold
 from lato2.topology.tvae_eval import METRIC_KEYS, NO_SURFACE, score_mesh
 from lato2.topology.tvae_plot import edge_classes
 from lato2.topology.tvae_stage import TopoDataset, load_tvae, train_tvae

@@ -272,3 +272,88 @@ def test_use_synthetic_false_without_real_meshes_is_an_error(store: Path, tmp_pa
     s.ids = [f"synth-{i}" for i in s.ids]
     with pytest.raises(ValueError, match="no training meshes"):
         train_dataset(s, False)
+
+
+def test_latent_skip_reads_each_voxels_own_latent_token(store: Path, monkeypatch) -> None:
+    """Every decoder voxel's skip input is the latent token of the cell that contains it."""
+    from lato2.models import vvae_blocks
+
+    seen = []
+    orig = vvae_blocks.LatentSkip.forward
+
+    def spy(self, x, ctx, ancestor):  # type: ignore[no-untyped-def]
+        seen.append((x.coords, ancestor, x.res))
+        return orig(self, x, ctx, ancestor)
+
+    monkeypatch.setattr(vvae_blocks.LatentSkip, "forward", spy)
+    kw, t = model_inputs(_batch(store), FINE)
+    m = _model()
+    with torch.no_grad():
+        z = m.encode(**kw).mu
+        m.decode(z, t)
+    assert [res for _, _, res in seen] == [2 * LATENT, 4 * LATENT]
+    for coords, ancestor, res in seen:
+        parent = z.coords[ancestor]
+        assert torch.equal(parent[:, 0], coords[:, 0])
+        assert torch.equal(parent[:, 1:], coords[:, 1:] // (res // LATENT))
+
+
+def test_latent_skip_off_builds_without_it(store: Path) -> None:
+    m = _model(latent_skip=False)
+    assert all(up.skip is None for up in m.ups)
+    kw, t = model_inputs(_batch(store), FINE)
+    total, _ = vvae_loss(m(**kw, targets=t), t, m.config)
+    assert torch.isfinite(total)
+
+
+def test_vdf_features_give_raw_vertices_in_half_voxels() -> None:
+    from lato2.grid import to_offset_tensor, voxelize_tensor
+    from lato2.models.vvae_blocks import VDF_REACH, vdf_features
+
+    g = torch.Generator().manual_seed(0)
+    res = 16
+    p = torch.rand(64, 3, generator=g) - 0.5
+    v = (p[:, None] + (torch.rand(64, 3, 3, generator=g) - 0.5) * 0.05).clamp(-0.5, 0.5)
+    off = to_offset_tensor(p, voxelize_tensor(p, res), res)
+    unit, verts = vdf_features((v - p[:, None]).reshape(64, 9), off, res)
+    centre = (voxelize_tensor(p, res).double() + 0.5) / res - 0.5
+    want = ((v.double() - centre[:, None]) * 2 * res).clamp(-VDF_REACH, VDF_REACH) / VDF_REACH
+    torch.testing.assert_close(verts.double(), want, atol=1e-4, rtol=0)
+    torch.testing.assert_close(unit.reshape(64, 3, 3).norm(dim=-1), torch.ones(64, 3))
+
+
+def test_fresh_transformer_and_position_code_are_identity(store: Path) -> None:
+    """Residual branches start at zero, so a fresh encoder transformer passes content on."""
+    from lato2.models.vvae_blocks import PosEmbed, transformer
+
+    kw, _ = model_inputs(_batch(store), FINE)
+    x = _model().encode(**kw).mu
+    with torch.no_grad():
+        y = transformer(2, x.num_channels, 2, 4.0, None)(PosEmbed(x.num_channels)(x))
+    assert torch.equal(y.feats, x.feats)
+
+
+def test_calibrated_thresholds_are_per_level_and_travel_with_the_model(
+    store: Path, tmp_path: Path
+) -> None:
+    from lato2.metrics.threshold import GRID
+    from lato2.models.io import save_model
+    from lato2.vvae.calibrate import calibrate_thresholds
+
+    m = _model()
+    _train_steps(m, _batch(store, 1), 30, 3e-3)
+    t = calibrate_thresholds(m, open_store(store), [0, 1])
+    assert len(t) == m.steps + 1 and all(x in GRID.tolist() for x in t)
+    c = m.with_thresholds(t)
+    assert c.config.prune_thresholds == t
+    assert all(torch.equal(a, b) for a, b in zip(m.state_dict().values(), c.state_dict().values()))
+    save_model(c, tmp_path)
+    assert load_model(tmp_path).config.prune_thresholds == t
+    # a level's own threshold decides it: 0.999 at the fine level keeps just the top-1 child
+    kw, _ = model_inputs(_batch(store), FINE)
+    strict = m.with_thresholds((0.5,) * m.steps + (0.999,)).eval()
+    with torch.no_grad():
+        fine = strict(**kw).decoded.levels[-1]
+    assert bool((fine.keep.view(-1, 8).sum(1) == 1).all())
+    with pytest.raises(ValueError, match="prune_thresholds"):
+        VVAE(VVAEConfig(**TINY, prune_thresholds=(0.5,)), FINE, LATENT)

@@ -18,10 +18,10 @@ from lato2.config.train import TrainConfig
 _VVAE_TRAIN = TrainConfig(
     lr=3e-3,
     batch_size=2,
-    max_steps=250,
+    max_steps=800,
     warmup_steps=20,
     min_lr_ratio=0.05,
-    checkpoint_every=125,
+    checkpoint_every=200,
     log_every=10,
 )
 
@@ -50,16 +50,29 @@ class VVAEConfig(Section):
     dec_max_channels: int = Field(64, ge=4)
     dec_blocks: int = Field(1, ge=0)  # residual conv blocks per level
     cross_heads: int = Field(4, ge=1)
+    # every decoder voxel also reads its ancestor latent token + its position in that cell
+    latent_skip: bool = True
     prune_threshold: float = Field(0.5, gt=0, lt=1)
+    # per-level thresholds, latent level first; () = prune_threshold everywhere. The stage
+    # fills them by F1 on `calibrate_meshes` train meshes (lato2/vvae/calibrate.py)
+    prune_thresholds: tuple[float, ...] = ()
+    calibrate_meshes: int = Field(16, ge=0)  # 0 = keep the thresholds as configured
     # initial keep probability of every prune head (focal-loss prior): a fresh decoder then
     # prunes almost everything instead of keeping every child
     prune_prior: float = Field(0.01, gt=0, lt=1)
     # ablations (paper Table 4)
     offset_head: bool = True  # False: vertices at fine voxel centres
-    vdf_downsample: bool = True  # False: pool points straight into the latent grid
+    # False: pool points straight into the latent grid. Off at the CPU scale: in a 250-step
+    # budget the strided path never learned which latent cells hold vertices (README table);
+    # the paper profile turns it on.
+    vdf_downsample: bool = False
     # loss weights
     focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
     focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
+    # asymmetric focal loss shape (first LATO: 4, 1, 0.05); 0, 0, 0 is BCE per positive
+    focal_gamma_neg: float = Field(4.0, ge=0)
+    focal_gamma_pos: float = Field(1.0, ge=0)
+    focal_clip: float = Field(0.05, ge=0, lt=1)
     offset_weight: float = Field(1.0, ge=0)
     kl_weight: float = Field(1e-6, ge=0)
     # sparse backend (lato2.sparse): the pure-torch one runs everywhere
@@ -83,9 +96,15 @@ class VVAEConfig(Section):
             raise ValueError("enc_base_channels must be <= enc_max_channels")
         if self.dec_base_channels > self.dec_max_channels:
             raise ValueError("dec_base_channels must be <= dec_max_channels")
+        if any(not 0 < t < 1 for t in self.prune_thresholds):
+            raise ValueError("prune_thresholds must lie in (0, 1)")
         if any(w < 0 for w in self.focal_level_weights):
             raise ValueError("focal_level_weights must be >= 0")
         return self
+
+    def threshold(self, level: int) -> float:
+        """Prune threshold of decoder level ``level`` (0 = the latent grid)."""
+        return self.prune_thresholds[level] if self.prune_thresholds else self.prune_threshold
 
     def enc_channels(self, steps_below_fine: int) -> int:
         return min(self.enc_base_channels * 2**steps_below_fine, self.enc_max_channels)
@@ -105,6 +124,7 @@ class VVAEConfig(Section):
 
 
 PAPER_SIZES: dict[str, object] = dict(
+    vdf_downsample=True,
     point_width=128,
     enc_base_channels=64,
     enc_max_channels=512,

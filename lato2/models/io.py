@@ -145,12 +145,15 @@ def _revive(annotation: Any, value: Any) -> Any:
     if origin is tuple and isinstance(value, list):
         return tuple(value)
     if origin in (typing.Union, types.UnionType) and isinstance(value, (dict, list)):
+        error: Exception | None = None
         for member in typing.get_args(annotation):
             if member is not type(None):
                 try:
                     return _revive(member, value)
-                except (ValueError, TypeError):
-                    continue
+                except (ValueError, TypeError) as exc:
+                    error = exc
+        if error is not None:  # a stale or foreign config must not reach the model as a dict
+            raise error
     return value
 
 

@@ -2,7 +2,7 @@
 
 Encoder: vertex tokens, then blocks alternating an adjacency mask ``A ∪ I`` (eq. 4) with
 full attention; the ground-truth edges enter *only* through that mask. Its output is a
-per-vertex diagonal Gaussian (zero-initialised projection). Decoder: z projected plus its
+per-vertex diagonal Gaussian (see `INIT_LOGVAR`). Decoder: z projected plus its
 own vertex embedding, unmasked blocks, then the symmetric factorised edge head (eq. 5).
 ``deterministic=True`` is the Table 5 ablation: no encoder, edges from positions alone.
 
@@ -53,8 +53,7 @@ class TVAE(nn.Module):
             self.encoder = blocks(c.enc_depth)
             self.enc_norm = nn.LayerNorm(c.width)
             self.to_latent = nn.Linear(c.width, 2 * c.latent_dim)
-            nn.init.zeros_(self.to_latent.weight)
-            nn.init.zeros_(self.to_latent.bias)
+            _init_posterior_(self.to_latent, c.latent_dim)
             self.from_latent = nn.Linear(c.latent_dim, c.width)
         self.dec_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
         self.decoder = blocks(c.dec_depth)
@@ -150,6 +149,22 @@ class TVAE(nn.Module):
         if c.pair_mode == "knn":
             return decode_knn(self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e)
         return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size)
+
+
+# Initial posterior log-variance. The release zero-initialises the latent projection, so z
+# starts as unit noise around mu = 0; the decoder then learns to ignore z and a 1e-4 KL never
+# pulls it back (zeroing the latent barely moved the edge AUC). Starting near-deterministic
+# (std e^-3) measured val edge F1 0.604 against 0.508 at the default 1200 steps.
+INIT_LOGVAR = -6.0
+
+
+def _init_posterior_(layer: nn.Linear, latent_dim: int) -> None:
+    """Small random mu weights, zero logvar weights with bias `INIT_LOGVAR`."""
+    with torch.no_grad():
+        nn.init.normal_(layer.weight[:latent_dim], std=0.02)
+        layer.weight[latent_dim:].zero_()
+        layer.bias[:latent_dim].zero_()
+        layer.bias[latent_dim:].fill_(INIT_LOGVAR)
 
 
 def tvae_loss(out: TVAEOutput, batch: TopoBatch, config: TVAEConfig) -> dict[str, Tensor]:

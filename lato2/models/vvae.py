@@ -24,6 +24,7 @@ from lato2.models.vvae_blocks import (
     CrossBlock,
     DownBlock,
     Head,
+    LatentSkip,
     PointEncoder,
     PosEmbed,
     ResBlock,
@@ -81,17 +82,34 @@ class UpLevel(nn.Module):
     """res -> 2 res: subdivide, position, convs, prune head; then (after pruning, by the
     caller) cross-attention to the latent."""
 
-    def __init__(self, c_in: int, c_out: int, blocks: int, ctx: int, heads: int, be: str) -> None:
+    def __init__(
+        self,
+        c_in: int,
+        c_out: int,
+        blocks: int,
+        ctx: int,
+        heads: int,
+        be: str,
+        skip: LatentSkip | None,
+    ) -> None:
         super().__init__()
         self.subdivide = SparseSubdivide(c_in, c_out)
         self.pos = PosEmbed(c_out)
+        self.skip = skip
         self.blocks = nn.Sequential(*(ResBlock(c_out, be) for _ in range(blocks)))
         self.head = Head(c_out, 1)
         self.cross = CrossBlock(c_out, ctx, math.gcd(c_out, heads))
 
-    def forward(self, x: SparseTensor) -> tuple[SparseTensor, Tensor]:
-        x = self.blocks(self.pos(self.subdivide(x)))
-        return x, self.head(x).squeeze(1)
+    def forward(
+        self, x: SparseTensor, ctx: SparseTensor, ancestor: Tensor
+    ) -> tuple[SparseTensor, Tensor, Tensor]:
+        """Children of ``x``, their prune logits and their ancestor rows in ``ctx``."""
+        x = self.pos(self.subdivide(x))
+        ancestor = ancestor.repeat_interleave(8)
+        if self.skip is not None:
+            x = self.skip(x, ctx.feats, ancestor)
+        x = self.blocks(x)
+        return x, self.head(x).squeeze(1), ancestor
 
 
 @register_model
@@ -105,16 +123,19 @@ class VVAE(nn.Module):
         if steps < 0 or latent_res * 2**steps != fine_res:
             raise ValueError(f"fine_res {fine_res} must be latent_res {latent_res} times 2^k")
         self.fine_res, self.latent_res, self.steps = fine_res, latent_res, steps
-        if c.focal_level_weights and len(c.focal_level_weights) != steps + 1:
-            raise ValueError(
-                f"focal_level_weights needs {steps + 1} entries (latent + {steps} levels), "
-                f"got {len(c.focal_level_weights)}"
-            )
+        for key in ("focal_level_weights", "prune_thresholds"):
+            n = len(getattr(c, key))
+            if n and n != steps + 1:
+                raise ValueError(
+                    f"{key} needs {steps + 1} entries (latent + {steps} levels), got {n}"
+                )
         window = c.window if c.attention == "window" else None
         down = c.vdf_downsample and steps > 0
         self.pool_res = fine_res if down else latent_res
         enc_top = c.enc_channels(steps)
-        self.point_net = PointEncoder(c.point_width, c.enc_channels(0) if down else enc_top)
+        self.point_net = PointEncoder(
+            c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
+        )
         self.downs = nn.Sequential(
             *(
                 DownBlock(c.enc_channels(k - 1), c.enc_channels(k), c.enc_blocks, c.backend)
@@ -122,6 +143,7 @@ class VVAE(nn.Module):
                 if down
             )
         )
+        self.enc_in_norm = nn.LayerNorm(enc_top)  # conv features are ~0.1: match the PosEmbed
         self.to_width = nn.Linear(enc_top, c.width)
         self.no_points = nn.Parameter(torch.zeros(c.width))  # support cells without points
         self.enc_pos = PosEmbed(c.width)
@@ -146,6 +168,9 @@ class VVAE(nn.Module):
                 c.width,
                 c.cross_heads,
                 c.backend,
+                LatentSkip(c.width, c.dec_channels(k), latent_res, steps)
+                if c.latent_skip
+                else None,
             )
             for k in reversed(range(steps))
         )
@@ -168,7 +193,7 @@ class VVAE(nn.Module):
         their batch index) is required when ``latent_support == "store"``."""
         x = self.point_net(points, normals, vdf, points_batch, self.pool_res, batch_size)
         x = self.downs(x)
-        x = x.replace(self.to_width(x.feats))
+        x = x.replace(self.to_width(self.enc_in_norm(x.feats)))
         if self.config.latent_support == "store":
             if support is None:
                 raise ValueError("latent_support='store' needs the support (coarse_coords)")
@@ -196,12 +221,15 @@ class VVAE(nn.Module):
         h = self.decoder(self.dec_pos(z.replace(self.from_latent(z.feats))))
         ctx = h.replace(self.dec_norm(h.feats))
         logits = self.latent_head(ctx).squeeze(1)
-        levels = [self._level(ctx, logits, targets, per_parent=False)]
-        x = ctx.replace(self.to_levels(ctx.feats)).prune(levels[-1].keep)
+        levels = [self._level(ctx, logits, targets, 0)]
+        keep = levels[-1].keep
+        x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
+        ancestor = torch.nonzero(keep).flatten()  # row of each voxel's latent token in ctx
         for up in self.ups:
-            x, logits = up(x)
-            levels.append(self._level(x, logits, targets, per_parent=True))
-            x = up.cross(x.prune(levels[-1].keep), ctx)
+            x, logits, ancestor = up(x, ctx, ancestor)
+            levels.append(self._level(x, logits, targets, len(levels)))
+            keep = levels[-1].keep
+            x, ancestor = up.cross(x.prune(keep), ctx), ancestor[keep]
         if self.offset_head is None:
             offsets = x.feats.new_zeros(x.num_voxels, 3)
         else:
@@ -209,15 +237,24 @@ class VVAE(nn.Module):
         return Decoded(levels, x.coords, offsets, z.batch_size)
 
     def _level(
-        self, x: SparseTensor, logits: Tensor, targets: VertexTargets | None, per_parent: bool
+        self, x: SparseTensor, logits: Tensor, targets: VertexTargets | None, index: int
     ) -> Level:
         labels = targets.labels(x.coords, x.res) if targets is not None else None
         if labels is not None:
             keep = labels
         else:
-            keep = torch.sigmoid(logits) >= self.config.prune_threshold
-            keep = _force_best(keep, logits, x, per_parent)
+            keep = torch.sigmoid(logits) >= self.config.threshold(index)
+            keep = _force_best(keep, logits, x, per_parent=index > 0)
         return Level(x.res, x.coords, logits, labels, keep)
+
+    def with_thresholds(self, thresholds: tuple[float, ...]) -> VVAE:
+        """A copy with per-level prune thresholds and the same weights (saved models keep
+        their constructor config, so calibrated thresholds must live in a new config)."""
+        cfg = self.config.model_copy(update={"prune_thresholds": tuple(thresholds)})
+        cfg = VVAEConfig.model_validate(cfg.model_dump())
+        new = VVAE(cfg, self.fine_res, self.latent_res).to(next(self.parameters()).device)
+        new.load_state_dict(self.state_dict())
+        return new.train(self.training)
 
     # ------------------------------------------------------------------ both
     def forward(

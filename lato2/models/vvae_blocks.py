@@ -22,7 +22,7 @@ from lato2.sparse import (
 )
 from lato2.sparse.pool import segment_reduce
 
-POINT_FEATURES = 15  # sub-voxel offset (3) + normal (3) + VDF (9)
+VDF_REACH = 2.0  # VDF vertex positions are clipped at this many half-voxels of the pool grid
 
 
 def _zero_(layer: nn.Module) -> nn.Module:
@@ -38,10 +38,41 @@ class PosEmbed(nn.Module):
     def __init__(self, dim: int, freqs: int = 6) -> None:
         super().__init__()
         self.embed = FourierEmbed(6 * freqs, dim, max_log2=freqs - 1)
+        # zero at init: a random position code is as large as the content and, after the
+        # next LayerNorm, drowns it; where position helps, it is learned
+        _zero_(self.embed.proj)
 
     def forward(self, x: SparseTensor) -> SparseTensor:
         unit = (x.coords[:, 1:].to(x.dtype) + 0.5) * (2.0 / x.res) - 1.0
         return x.replace(x.feats + self.embed(unit))
+
+
+class LatentSkip(nn.Module):
+    """Each decoder voxel reads its ancestor latent token and its position inside that
+    latent cell: an implicit local decoder, as in convolutional occupancy networks.
+
+    The position is a learned code per sub-cell (``scale^3`` of them at this level) and it
+    meets the token through a product, ``A z * E[pos] + C z + D[pos]``: "is there a vertex
+    at q" is then a per-position linear read-out of the token, which a concat-MLP (or a
+    chain of subdivisions) learns far more slowly. Without this path the fine levels see
+    the latent only through thin subdivisions (default-scale val vertex F1 0.008)."""
+
+    def __init__(self, ctx_dim: int, out: int, scale: int, hidden: int = 64) -> None:
+        super().__init__()
+        self.scale = scale
+        self.pos = nn.Embedding(scale**3, 2 * hidden)
+        nn.init.normal_(self.pos.weight, std=1.0)
+        self.ctx = nn.Linear(ctx_dim, 2 * hidden)
+        self.out = nn.Linear(hidden, out)
+
+    def forward(self, x: SparseTensor, ctx: Tensor, ancestor: Tensor) -> SparseTensor:
+        """``ctx`` [L,C] latent tokens; ``ancestor`` [N] the token row of each voxel of x."""
+        s = self.scale
+        local = x.coords[:, 1:] % s
+        a_mul, a_add = self.ctx(ctx)[ancestor].chunk(2, dim=1)
+        b_mul, b_add = self.pos((local[:, 0] * s + local[:, 1]) * s + local[:, 2]).chunk(2, dim=1)
+        h = nn.functional.gelu(a_mul * b_mul + a_add + b_add)
+        return x.replace(x.feats + self.out(h))
 
 
 class PointEncoder(nn.Module):
@@ -49,11 +80,14 @@ class PointEncoder(nn.Module):
     feature back to its points, second MLP, then scatter-mean into the voxels.
 
     Points see their offset to their voxel centre (not the absolute position), so the
-    features are translation-equivariant at the voxel level."""
+    features are translation-equivariant at the voxel level. The offset and the three VDF
+    vertex positions (relative to the same centre) enter as Fourier features resolving
+    ``2^-detail`` of a voxel, so a coarse pooling grid can still hold fine positions."""
 
-    def __init__(self, width: int, out_channels: int) -> None:
+    def __init__(self, width: int, out_channels: int, detail: int = 0) -> None:
         super().__init__()
-        self.mlp1 = MLP(POINT_FEATURES, width, width)
+        self.fourier = FourierEmbed(6 * (detail + 2), width, max_log2=detail + 1)
+        self.mlp1 = MLP(4 * width + 12, width, width)
         self.mlp2 = MLP(2 * width, width, out_channels)
 
     def forward(
@@ -66,10 +100,26 @@ class PointEncoder(nn.Module):
         batch_size: int,
     ) -> SparseTensor:
         ijk = voxelize_tensor(points, res)
-        h = self.mlp1(torch.cat([to_offset_tensor(points, ijk, res), normals, vdf], dim=1))
+        off = to_offset_tensor(points, ijk, res)
+        unit, verts = vdf_features(vdf, off, res)
+        pos = self.fourier(torch.cat([off[:, None], verts], dim=1)).flatten(1)
+        h = self.mlp1(torch.cat([pos, normals, unit], dim=1))
         pooled, p2v = scatter_pool(batch, ijk, h, res, batch_size, reduce="max")
         h = self.mlp2(torch.cat([h, pooled.feats[p2v]], dim=1))
         return pooled.replace(segment_reduce(h, p2v, pooled.num_voxels, "mean"))
+
+
+def vdf_features(vdf: Tensor, offset: Tensor, res: int) -> tuple[Tensor, Tensor]:
+    """Unit directions [N,9] and the three vertex positions [N,3,3] of the VDF.
+
+    Positions are ``offset + displacement`` in half-voxels of the pooling grid, clipped at
+    `VDF_REACH` and divided by it. Works for both stores: a unit VDF (the release's default)
+    gives directions, a raw one (``sample.normalize_vdf: false``, the first LATO's) also the
+    vertices themselves."""
+    d = vdf.reshape(-1, 3, 3)
+    unit = d / d.norm(dim=-1, keepdim=True).clamp(min=1e-8)
+    verts = (offset[:, None] + d * (2.0 * res)).clamp(-VDF_REACH, VDF_REACH) / VDF_REACH
+    return unit.reshape(-1, 9), verts
 
 
 class ResBlock(nn.Module):
@@ -113,6 +163,10 @@ class TransformerBlock(nn.Module):
         self.attn = SparseSelfAttention(dim, heads, window=window, shift=shift)
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = MLP(dim, int(dim * mlp_ratio))
+        # identity at init: a random attention branch adds each sample's mean token to every
+        # voxel and drowns the per-voxel content (the latent prune head then learns nothing)
+        _zero_(self.attn.proj)
+        _zero_(self.mlp.fc2)
 
     def forward(self, x: SparseTensor) -> SparseTensor:
         x = x.replace(x.feats + self.attn(x.replace(self.norm1(x.feats))).feats)

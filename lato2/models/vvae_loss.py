@@ -25,7 +25,9 @@ def vvae_loss(
     metrics: dict[str, float] = {}
     total = out.decoded.offsets.new_zeros(())
     for lv, w in zip(levels, weights, strict=True):
-        focal = asymmetric_focal_loss(lv.logits, lv.labels)
+        focal = asymmetric_focal_loss(
+            lv.logits, lv.labels, cfg.focal_gamma_neg, cfg.focal_gamma_pos, cfg.focal_clip
+        )
         total = total + cfg.focal_weight * w * focal
         metrics[f"prune_{lv.res}"] = float(focal.detach())
     pred = out.decoded.offsets

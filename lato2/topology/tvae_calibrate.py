@@ -13,27 +13,11 @@ import numpy as np
 import torch
 
 from lato2.data.store import SampleStore
+from lato2.metrics.threshold import best_threshold, f1_curve
 from lato2.models.tvae import TVAE
 from lato2.topology.knn import pair_keys
 
 _FLOOR = 0.02  # pairs below this are never kept, so they need not be stored
-GRID = np.round(np.arange(0.05, 0.96, 0.025), 3)
-
-
-def mesh_f1_curve(probs: np.ndarray, is_edge: np.ndarray, num_true: int) -> np.ndarray:
-    """Edge F1 of one mesh at every threshold of `GRID`, from the kept pairs' probabilities
-    and whether each is a true edge (``num_true`` true edges in all)."""
-    kept = probs[:, None] >= GRID[None]
-    tp = (kept & is_edge[:, None]).sum(0)
-    pred = kept.sum(0)
-    return 2.0 * tp / np.maximum(pred + num_true, 1)
-
-
-def best_threshold(curves: Sequence[np.ndarray]) -> float:
-    """The `GRID` threshold with the highest mean F1 (the lowest one on ties)."""
-    if not curves:
-        raise ValueError("no meshes to calibrate the threshold on")
-    return float(GRID[int(np.argmax(np.mean(curves, axis=0)))])
 
 
 @torch.no_grad()
@@ -47,5 +31,5 @@ def calibrate_threshold(model: TVAE, store: SampleStore, indices: Sequence[int])
         pred = low.reconstruct(v, e)
         got, n = pred.edges.cpu().numpy(), len(v)
         is_edge = np.isin(pair_keys(got[:, 0], got[:, 1], n), pair_keys(e[:, 0], e[:, 1], n))
-        curves.append(mesh_f1_curve(pred.probs.cpu().numpy(), is_edge, len(e)))
+        curves.append(f1_curve(pred.probs.cpu().numpy(), is_edge, len(e)))
     return best_threshold(curves)

@@ -7,6 +7,7 @@ when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss c
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -17,18 +18,20 @@ from torch import nn
 from lato2.config import Params
 from lato2.data.dataset import collate
 from lato2.data.store import SampleStore, open_store
-from lato2.models.io import load_model
+from lato2.models.io import load_model, save_model
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
 from lato2.train import fit
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
+from lato2.vvae.calibrate import calibrate_thresholds
 from lato2.vvae.evaluate import evaluate_meshes, mean_scores
 from lato2.vvae.plot import reconstruction_png
 
 METRICS_FILE = "metrics.json"
 PLOT_FILE = "val_vertices.png"
+log = logging.getLogger(__name__)
 
 
 def _val_indices(store: SampleStore) -> list[int]:
@@ -58,9 +61,10 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     def eval_fn(net: nn.Module) -> dict[str, float]:
         return {k: v for k, v in mean_scores(evaluate_meshes(net, store, val)).items()}
 
+    train = train_dataset(store, params.data.use_synthetic)
     result = fit(
         model,
-        train_dataset(store, params.data.use_synthetic),
+        train,
         loss_fn,
         cfg.train,
         out,
@@ -69,7 +73,17 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     )
     if dist.is_initialized() and dist.get_rank() != 0:
         return {}
-    results = evaluate_meshes(result.model, store, val)
+    model = result.model
+    if cfg.calibrate_meshes:
+        idx = [int(train.dataset.index[j]) for j in train.indices]
+        picked = idx[:: max(1, len(idx) // cfg.calibrate_meshes)][: cfg.calibrate_meshes]
+        model = model.with_thresholds(calibrate_thresholds(model, store, picked))
+        save_model(model, out, "model")  # the checkpoint carries the thresholds it was scored at
+        log.info(
+            "train-vvae: prune thresholds %s (best F1 per level on train meshes)",
+            model.config.prune_thresholds,
+        )
+    results = evaluate_meshes(model, store, val)
     metrics = mean_scores(results)
     write_json(out / METRICS_FILE, metrics)
     write_bytes(out / PLOT_FILE, reconstruction_png(results[: cfg.plot_meshes], fine))
