@@ -346,7 +346,8 @@ def test_calibrated_thresholds_are_per_level_and_travel_with_the_model(
     assert len(t) == m.steps + 1 and all(x in GRID.tolist() for x in t)
     c = m.with_thresholds(t)
     assert c.config.prune_thresholds == t
-    assert all(torch.equal(a, b) for a, b in zip(m.state_dict().values(), c.state_dict().values()))
+    pairs = zip(m.state_dict().values(), c.state_dict().values(), strict=True)
+    assert all(torch.equal(a, b) for a, b in pairs)
     save_model(c, tmp_path)
     assert load_model(tmp_path).config.prune_thresholds == t
     # a level's own threshold decides it: 0.999 at the fine level keeps just the top-1 child
