@@ -50,9 +50,11 @@ def _eval(model):
     return {"out_mean": model(x).mean().item()}
 
 
-def _run(out, loss=toy_loss, restart_on_mismatch=False, **over):
+def _run(
+    out, loss=toy_loss, restart_on_mismatch=False, restart_finished=False, hidden=None, **over
+):
     torch.manual_seed(0)
-    model = ToyMLP(dropout=0.2)
+    model = ToyMLP(dropout=0.2) if hidden is None else ToyMLP(hidden=hidden, dropout=0.2)
     cfg = TrainConfig(**{**CFG, **over})
     return fit(
         model,
@@ -62,6 +64,7 @@ def _run(out, loss=toy_loss, restart_on_mismatch=False, **over):
         out,
         eval_fn=_eval,
         restart_on_mismatch=restart_on_mismatch,
+        restart_finished=restart_finished,
     )
 
 
@@ -132,6 +135,21 @@ def test_rerun_of_a_finished_run_keeps_its_weights(tmp_path):
     again = _run(tmp_path)
     assert again.resumed_from == 10
     assert all(torch.equal(w[k], v) for k, v in again.model.state_dict().items())
+
+
+def test_stage_mode_retrains_a_finished_run_and_refuses_other_model_args(tmp_path):
+    first = _run(tmp_path)
+    with pytest.warns(UserWarning, match="finished run"):
+        again = _run(tmp_path, restart_finished=True)
+    assert again.resumed_from is None  # retrained, and with the same seed to the same weights
+    assert all(
+        torch.equal(a, b)
+        for a, b in zip(first.model.parameters(), again.model.parameters(), strict=True)
+    )
+    with pytest.raises(_Killed):
+        _run(tmp_path / "k", loss=_killing_loss(5))
+    with pytest.raises(ResumeMismatchError, match="model args changed: hidden"):
+        _run(tmp_path / "k", hidden=7)
 
 
 def test_dataloader_workers_do_not_change_the_run(tmp_path):

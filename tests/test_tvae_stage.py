@@ -204,7 +204,7 @@ def test_calibrated_threshold_is_a_grid_point_and_leaves_the_model_alone(stores)
 
 
 @pytest.mark.slow
-def test_train_tvae_end_to_end_then_resume_without_retraining(
+def test_train_tvae_end_to_end_then_rerun_is_deterministic(
     stores, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     train_store, _, salt = stores
@@ -225,13 +225,8 @@ def test_train_tvae_end_to_end_then_resume_without_retraining(
     assert png[:8] == b"\x89PNG\r\n\x1a\n"
     first = _bytes(out)
 
-    def no_training(cfg: TVAEConfig):  # a second run must not take a single step
-        def fail(net, batch):
-            raise AssertionError("train-tvae retrained a finished run")
-
-        return fail
-
-    monkeypatch.setattr(tvae_stage, "make_loss_fn", no_training)
+    # DVC reruns a finished stage only when a dependency changed, so the stage retrains from
+    # scratch (old weights must not pass for new code); with the same seed, the same bytes
     assert train_tvae(train_store, out, params) == metrics
     assert _bytes(out) == first  # same weights, same metrics, byte-identical PNG
 

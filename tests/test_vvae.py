@@ -249,7 +249,8 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     assert isinstance(load_model(out), VVAE)
     assert (out / "live").is_dir()
     png = (out / "val_vertices.png").read_bytes()
-    # rerun = resume of a finished run: same metrics, same bytes
+    # a rerun of a finished run (DVC reran it: something changed) retrains from scratch;
+    # with the same seed it gives the same metrics and the same bytes
     assert train_vvae(store, out, _params(num_threads=threads + 1, train_points=500)) == metrics
     assert (out / "val_vertices.png").read_bytes() == png
     unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))

@@ -34,6 +34,7 @@ from lato2.topology.tvae_calibrate import calibrate_threshold
 from lato2.topology.tvae_eval import evaluate_meshes, mean_scores
 from lato2.topology.tvae_plot import wireframe_png
 from lato2.train import LossFn, fit
+from lato2.train.rng import seed_all
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 
@@ -128,6 +129,7 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     def eval_fn(net: nn.Module) -> dict[str, float]:
         return mean_scores(evaluate_meshes(net, store, val, params))
 
+    seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     result = fit(
         TVAE(cfg),
         data,
@@ -136,6 +138,8 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         out,
         collate_fn=collate_items,
         eval_fn=eval_fn if cfg.train.eval_every else None,
+        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
+        restart_finished=True,
     )
     if dist.is_initialized() and dist.get_rank() != 0:
         return {}

@@ -29,7 +29,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from lato2.config.train import TrainConfig
-from lato2.models.io import class_key, save_model, unwrap
+from lato2.models.io import ModelIOError, class_key, model_config, save_model, unwrap
 from lato2.train import distributed as D
 from lato2.train.checkpoint import load_checkpoint, read_state, save_checkpoint
 from lato2.train.ema import EMA
@@ -75,6 +75,14 @@ def _batch_ids(batch: Any) -> list[object] | None:
     return None
 
 
+def _model_args(model: nn.Module) -> dict[str, Any] | None:
+    """JSON constructor args of a registered model (None for unregistered ones)."""
+    try:
+        return json.loads(json.dumps(model_config(model)["args"]))
+    except ModelIOError:
+        return None
+
+
 def _check_resume(state: dict[str, Any], cfg: TrainConfig, model: nn.Module, ckpt: Path) -> None:
     now = json.loads(json.dumps(cfg.trajectory()))
     was = state.get("config", {})
@@ -85,6 +93,13 @@ def _check_resume(state: dict[str, Any], cfg: TrainConfig, model: nn.Module, ckp
     ]
     if state.get("model_class") != class_key(type(model)):
         diff.append(f"model: {state.get('model_class')} -> {class_key(type(model))}")
+    args = _model_args(model)
+    if "model_args" in state and state["model_args"] != args:
+        was_args = state["model_args"] or {}
+        changed = sorted(
+            k for k in set(was_args) | set(args or {}) if was_args.get(k) != (args or {}).get(k)
+        )
+        diff.append(f"model args changed: {', '.join(changed) or 'registration'}")
     if state["step"] > cfg.max_steps:
         diff.append(f"max_steps {cfg.max_steps} < checkpoint step {state['step']}")
     if diff:
@@ -132,6 +147,7 @@ def fit(
     collate_fn: Callable[[list[Any]], Any] | None = None,
     eval_fn: EvalFn | None = None,
     restart_on_mismatch: bool = False,
+    restart_finished: bool = False,
 ) -> TrainResult:
     """Train ``model`` for ``cfg.max_steps`` updates, resuming from ``out_dir`` if it holds a
     checkpoint. Writes ``checkpoints/last/``, ``live/`` and the final ``model.json`` +
@@ -141,10 +157,21 @@ def fit(
     average equals the gradient of the mean over the global batch. ``eval_fn`` runs on rank 0
     only, with the EMA weights swapped in, in eval mode and without autograd. A checkpoint
     left by a run with other weight-relevant settings raises `ResumeMismatchError`, or, with
-    ``restart_on_mismatch``, is deleted and training starts over.
+    ``restart_on_mismatch``, is deleted and training starts over. With ``restart_finished`` a
+    checkpoint that already reached ``max_steps`` starts over too: the pipeline stages set it,
+    because DVC reruns a finished stage only when a dependency (code, data) changed, and old
+    weights must not pass for a model built by new code.
     """
     run = _Run(
-        model, dataset, loss_fn, cfg, Path(out_dir), collate_fn, eval_fn, restart_on_mismatch
+        model,
+        dataset,
+        loss_fn,
+        cfg,
+        Path(out_dir),
+        collate_fn,
+        eval_fn,
+        restart_on_mismatch,
+        restart_finished,
     )
     try:
         return run.train()
@@ -165,9 +192,10 @@ class _Run:
         collate_fn: Callable[[list[Any]], Any] | None,
         eval_fn: EvalFn | None,
         restart_on_mismatch: bool,
+        restart_finished: bool = False,
     ) -> None:
         self.cfg, self.out, self.loss_fn, self.eval_fn = cfg, out, loss_fn, eval_fn
-        self.restart_on_mismatch = restart_on_mismatch
+        self.restart_on_mismatch, self.restart_finished = restart_on_mismatch, restart_finished
         self.ckpt_dir = out / "checkpoints" / "last"
         self.info = info = D.init_distributed(cfg.device)
         self.model = model = unwrap(model).to(info.device)
@@ -225,15 +253,20 @@ class _Run:
         """Load the checkpoint if there is one and return its step; else seed fresh streams."""
         cfg, info = self.cfg, self.info
         state = read_state(self.ckpt_dir)
-        if state is not None and self.restart_on_mismatch:
+        why = None
+        if state is not None and self.restart_finished and int(state["step"]) >= cfg.max_steps:
+            why = f"{self.ckpt_dir} holds a finished run"
+        elif state is not None and self.restart_on_mismatch:
             try:
                 _check_resume(state, cfg, self.model, self.ckpt_dir)
             except ResumeMismatchError as exc:
-                warnings.warn(f"{exc}; starting over", stacklevel=3)
-                D.barrier(info)  # every rank has read the state before rank 0 deletes it
-                if info.is_main:
-                    shutil.rmtree(self.ckpt_dir)
-                state = None
+                why = str(exc)
+        if why is not None:
+            warnings.warn(f"{why}; starting over", stacklevel=3)
+            D.barrier(info)  # every rank has read the state before rank 0 deletes it
+            if info.is_main:
+                shutil.rmtree(self.ckpt_dir)
+            state = None
         if state is None:
             seed_all(cfg.seed, "train", info.rank)
             return None
@@ -346,6 +379,7 @@ class _Run:
                 "config": self.cfg.trajectory(),
                 "world_size": self.info.world_size,
                 "model_class": class_key(type(self.model)),
+                "model_args": _model_args(self.model),
                 "epoch": epoch,
                 "batch_in_epoch": k,
                 "lr": lr_at(self.cfg, step - 1),

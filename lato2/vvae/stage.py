@@ -22,6 +22,7 @@ from lato2.models.io import load_model, save_model
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
 from lato2.train import fit
+from lato2.train.rng import seed_all
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
@@ -52,6 +53,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     fine, latent = params.grid.fine_res, params.grid.latent_res
     check_grid(store, fine, latent)
     val = _val_indices(store)
+    seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     model = VVAE(cfg, fine, latent)
 
     def loss_fn(net: nn.Module, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
@@ -70,6 +72,8 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         out,
         collate_fn=collate,
         eval_fn=eval_fn if cfg.train.eval_every else None,
+        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
+        restart_finished=True,
     )
     if dist.is_initialized() and dist.get_rank() != 0:
         return {}
