@@ -128,7 +128,7 @@ tvae:
   rope: true
   edge_hidden: 128
   edge_depth: 1
-  edge_rank: 0
+  edge_rank: 16
   edge_coord_scale: 0.0
   deterministic: false
   dense_mask_max_n: 4096

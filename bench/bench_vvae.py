@@ -20,7 +20,7 @@ from lato2.data import open_store
 from lato2.data.dataset import collate
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
-from lato2.vvae.batch import model_inputs, train_dataset
+from lato2.vvae.batch import model_inputs, subsample_points, train_dataset
 
 
 def matmul_gflops(n: int = 1024, reps: int = 5) -> float:
@@ -39,6 +39,8 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=5)
     args = ap.parse_args()
     p = load_params(args.params)
+    if p.vvae.num_threads:  # the stage's thread count (lato2.utils.threads)
+        torch.set_num_threads(p.vvae.num_threads)
     dev = torch.device("cuda" if torch.cuda.is_available() else "cpu")
     store = open_store(args.store)
     ds = train_dataset(store, p.data.use_synthetic)
@@ -50,7 +52,7 @@ def main() -> None:
 
     def step() -> None:
         idx = torch.randint(len(ds), (bs,), generator=g).tolist()
-        batch = collate([ds[i] for i in idx])
+        batch = subsample_points(collate([ds[i] for i in idx]), p.vvae.train_points)  # as the stage
         kw, t = model_inputs(
             {k: v.to(dev) if torch.is_tensor(v) else v for k, v in batch.items()}, p.grid.fine_res
         )

@@ -34,7 +34,9 @@ class TVAEConfig(Section):
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
-    edge_rank: int = Field(0, ge=0)  # symmetric bilinear pair term (0 = the paper's head)
+    # symmetric bilinear pair term (0 = the paper's head). On at the CPU scale: 1200-step val
+    # edge F1 0.637 / face F1 0.171 against 0.604 / 0.085 without it (README)
+    edge_rank: int = Field(16, ge=0)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(0.0, ge=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
