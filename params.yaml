@@ -106,8 +106,8 @@ vvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 800
-    checkpoint_every: 200
+    max_steps: 1200
+    checkpoint_every: 300
     log_every: 10
     eval_every: 0
     num_workers: 0
@@ -128,7 +128,7 @@ tvae:
   rope: true
   edge_hidden: 128
   edge_depth: 1
-  edge_rank: 16
+  edge_rank: 0
   edge_coord_scale: 0.0
   deterministic: false
   dense_mask_max_n: 4096
@@ -155,7 +155,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 1200
+    max_steps: 1800
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

@@ -47,6 +47,5 @@ tvae:
   dec_depth: 6
   latent_dim: 16
   edge_hidden: 256
-  edge_rank: 0  # the paper's edge head (params.yaml turns a bilinear term on at CPU scale)
   train:
     lr: 1.0e-4

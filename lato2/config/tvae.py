@@ -14,7 +14,7 @@ from lato2.config.train import TrainConfig
 _TVAE_TRAIN = TrainConfig(
     lr=2e-3,
     batch_size=2,
-    max_steps=1200,
+    max_steps=1800,
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
@@ -34,9 +34,9 @@ class TVAEConfig(Section):
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
-    # symmetric bilinear pair term (0 = the paper's head). On at the CPU scale: 1200-step val
-    # edge F1 0.637 / face F1 0.171 against 0.604 / 0.085 without it (README)
-    edge_rank: int = Field(16, ge=0)
+    # symmetric bilinear pair term (0 = the paper's head). 16 raised 1200-step val edge F1
+    # 0.587 -> 0.637, but then one mesh no longer overfits (README), so it stays off
+    edge_rank: int = Field(0, ge=0)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(0.0, ge=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone

@@ -18,10 +18,10 @@ from lato2.config.train import TrainConfig
 _VVAE_TRAIN = TrainConfig(
     lr=3e-3,
     batch_size=2,
-    max_steps=800,
+    max_steps=1200,
     warmup_steps=20,
     min_lr_ratio=0.05,
-    checkpoint_every=200,
+    checkpoint_every=300,
     log_every=10,
 )
 
