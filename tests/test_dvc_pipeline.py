@@ -89,3 +89,14 @@ def test_training_stages_run_and_resume_as_noop(project: Path) -> None:
     assert "Running stage" not in dvc("repro", cwd=project)
     for model in ("vvae", "tvae"):  # the curves `dvc plots show` draws
         assert (project / "build" / model / "live/plots/metrics/train/loss.tsv").is_file()
+
+
+def test_exp_run_with_a_changed_training_param_retrains(project: Path) -> None:
+    """`dvc exp run -S ...` (the ablation workflow) must retrain, not trip over the finished
+    checkpoint that the persisted `checkpoints/` holds from the last run."""
+    if not (project / "build/vvae/metrics.json").is_file():
+        test_training_stages_run_and_resume_as_noop(project)
+    out = dvc("exp", "run", "-S", "vvae.train.max_steps=3", cwd=project)
+    assert "Running stage 'train-vvae'" in out and "Running stage 'train-tvae'" not in out
+    state = json.loads((project / "build/vvae/checkpoints/last/state.json").read_text())
+    assert state["step"] == 3
