@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import logging
+from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, TypeVar
 
 import typer
 
@@ -26,7 +28,18 @@ def params_or_exit(path: Path) -> Params:
 StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
 
 
-def fail(stage: str, exc: Exception) -> typer.Exit:
-    """Print a stage's error in red; the caller raises the returned exit (code 1)."""
-    typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
-    return typer.Exit(1)
+T = TypeVar("T")
+STAGE_ERRORS: tuple[type[Exception], ...] = (ValueError, FileNotFoundError)
+
+
+def run_stage(
+    stage: str, fn: Callable[[], T], errors: tuple[type[Exception], ...] = STAGE_ERRORS
+) -> T:
+    """Run one stage's work with its INFO log lines shown; an expected error prints in red
+    and exits 1 (a bug still raises with its traceback)."""
+    logging.basicConfig(level=logging.INFO, format="%(message)s")
+    try:
+        return fn()
+    except errors as exc:
+        typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
+        raise typer.Exit(1) from None

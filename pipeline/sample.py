@@ -9,7 +9,7 @@ import typer
 
 from lato2.data.store_index import merge_store
 from lato2.data.store_write import sample_folders
-from pipeline.common import ParamsOpt, ShardCountOpt, ShardIndexOpt, params_or_exit
+from pipeline.common import ParamsOpt, ShardCountOpt, ShardIndexOpt, params_or_exit, run_stage
 
 SrcOpt = Annotated[
     list[Path], typer.Option("--src", help="ingest/synth output folder (repeatable)")
@@ -27,11 +27,6 @@ def _echo_summary(out: Path, summary: dict) -> None:
     )
 
 
-def _fail(exc: Exception) -> typer.Exit:
-    typer.secho(f"sample: {exc}", err=True, fg=typer.colors.RED)
-    return typer.Exit(1)
-
-
 def sample(
     src: SrcOpt = DEFAULT_SRCS,
     out: StoreOpt = Path("build/samples"),
@@ -46,10 +41,7 @@ def sample(
     """
     p = params_or_exit(params)
     shard = None if shard_count == 1 and shard_index == 0 else (shard_index, shard_count)
-    try:
-        summary = sample_folders(src, out, p, shard=shard)
-    except (ValueError, FileNotFoundError) as exc:
-        raise _fail(exc) from None
+    summary = run_stage("sample", lambda: sample_folders(src, out, p, shard=shard))
     if summary is None:
         typer.echo(f"sample: job {shard_index}/{shard_count} done -> {out}")
     else:
@@ -58,10 +50,7 @@ def sample(
 
 def sample_merge(out: StoreOpt = Path("build/samples")) -> None:
     """Write index.json, manifest.csv and summary.json from the jobs' partial indexes."""
-    try:
-        summary = merge_store(out)
-    except (ValueError, FileNotFoundError) as exc:
-        raise _fail(exc) from None
+    summary = run_stage("sample", lambda: merge_store(out))
     _echo_summary(out, summary)
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 from pathlib import Path
 from typing import Annotated
 
@@ -10,7 +9,7 @@ import typer
 
 from lato2.models.io import ModelIOError
 from lato2.topology.tvae_stage import eval_tvae, train_tvae
-from pipeline.common import ParamsOpt, StoreOpt, fail, params_or_exit
+from pipeline.common import STAGE_ERRORS, ParamsOpt, StoreOpt, params_or_exit, run_stage
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -27,11 +26,7 @@ def train(
 ) -> None:
     """Train the T-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
     p = params_or_exit(params)
-    logging.basicConfig(level=logging.INFO, format="%(message)s")
-    try:
-        metrics = train_tvae(store, out, p)
-    except (ValueError, FileNotFoundError) as exc:
-        raise fail("train-tvae", exc) from None
+    metrics = run_stage("train-tvae", lambda: train_tvae(store, out, p))
     if metrics:
         _echo("train-tvae", metrics, out)
 
@@ -50,10 +45,8 @@ def evaluate(
     The model's own config sets the decoding (threshold, pair mode); PARAMS gives face
     recovery (topo), metrics.num_points and the seed of the surface samples."""
     p = params_or_exit(params)
-    try:
-        metrics = eval_tvae(checkpoint, store, out, p, split)
-    except (ValueError, FileNotFoundError, ModelIOError) as exc:
-        raise fail("eval-tvae", exc) from None
+    errors = (*STAGE_ERRORS, ModelIOError)
+    metrics = run_stage("eval-tvae", lambda: eval_tvae(checkpoint, store, out, p, split), errors)
     _echo("eval-tvae", metrics, out)
 
 

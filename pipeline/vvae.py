@@ -9,7 +9,7 @@ import typer
 
 from lato2.models.io import ModelIOError
 from lato2.vvae import eval_vvae, train_vvae
-from pipeline.common import ParamsOpt, StoreOpt, fail, params_or_exit
+from pipeline.common import STAGE_ERRORS, ParamsOpt, StoreOpt, params_or_exit, run_stage
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -26,10 +26,7 @@ def train(
 ) -> None:
     """Train the V-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
     p = params_or_exit(params)
-    try:
-        metrics = train_vvae(store, out, p)
-    except (ValueError, FileNotFoundError) as exc:
-        raise fail("train-vvae", exc) from None
+    metrics = run_stage("train-vvae", lambda: train_vvae(store, out, p))
     if metrics:
         _echo("train-vvae", metrics, out)
 
@@ -40,10 +37,8 @@ def evaluate(
     out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
 ) -> None:
     """Encode and decode every mesh of STORE; mean vertex scores to OUT."""
-    try:
-        metrics = eval_vvae(checkpoint, store, out)
-    except (ValueError, FileNotFoundError, ModelIOError) as exc:
-        raise fail("eval-vvae", exc) from None
+    errors = (*STAGE_ERRORS, ModelIOError)
+    metrics = run_stage("eval-vvae", lambda: eval_vvae(checkpoint, store, out), errors)
     _echo("eval-vvae", metrics, out)
 
 

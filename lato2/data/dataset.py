@@ -45,8 +45,12 @@ class MeshDataset(Dataset):
         return len(self.index)
 
     def __getitem__(self, j: int) -> dict[str, Any]:
-        item = self.store.get(int(self.index[j]), self.num_points, self.keys, self.seed)
-        return {k: torch.from_numpy(np.asarray(v)) if k in ARRAYS else v for k, v in item.items()}
+        return as_tensors(self.store.get(int(self.index[j]), self.num_points, self.keys, self.seed))
+
+
+def as_tensors(item: dict[str, Any]) -> dict[str, Any]:
+    """A `SampleStore.get` item with its arrays as tensors (what `collate` takes)."""
+    return {k: torch.from_numpy(np.asarray(v)) if k in ARRAYS else v for k, v in item.items()}
 
 
 def collate(batch: Sequence[dict[str, Any]]) -> dict[str, Any]:

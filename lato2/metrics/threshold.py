@@ -14,6 +14,13 @@ import numpy as np
 GRID = np.round(np.arange(0.05, 0.96, 0.025), 3)
 
 
+def spread(items: Sequence[int], count: int) -> list[int]:
+    """At most ``count`` items taken at an even stride (first included): the calibration
+    meshes, drawn across the whole train split rather than its first few."""
+    step = max(1, len(items) // max(count, 1))
+    return [int(i) for i in items[::step][:count]]
+
+
 def f1_curve(probs: np.ndarray, is_true: np.ndarray, num_true: int) -> np.ndarray:
     """F1 at every threshold of `GRID`, from candidate probabilities, whether each candidate
     is a true item, and ``num_true`` true items in all (some may never be candidates)."""

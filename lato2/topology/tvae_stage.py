@@ -26,6 +26,7 @@ from lato2.config import Params
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.config.tvae import TVAEConfig
 from lato2.data.store import SampleStore, open_store
+from lato2.metrics.threshold import spread
 from lato2.models.io import load_model, save_model
 from lato2.models.topo_batch import collate_meshes
 from lato2.models.tvae import TVAE
@@ -147,8 +148,7 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     if result.steps_per_s:
         log.info("train-tvae: %.3f train steps/s", result.steps_per_s)
     if cfg.calibrate_meshes:
-        picked = data.index[:: max(1, len(data.index) // cfg.calibrate_meshes)]
-        t = calibrate_threshold(model, store, picked[: cfg.calibrate_meshes])
+        t = calibrate_threshold(model, store, spread(data.index, cfg.calibrate_meshes))
         model = model.with_inference(threshold=t)
         save_model(model, out, "model")  # the checkpoint carries the threshold it was scored at
         log.info("train-tvae: threshold %.3f (best mean edge F1 on train meshes)", t)

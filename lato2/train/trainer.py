@@ -83,22 +83,19 @@ def _model_args(model: nn.Module) -> dict[str, Any] | None:
         return None
 
 
+def _changed_keys(was: dict[str, Any], now: dict[str, Any]) -> list[str]:
+    return sorted(k for k in set(was) | set(now) if was.get(k) != now.get(k))
+
+
 def _check_resume(state: dict[str, Any], cfg: TrainConfig, model: nn.Module, ckpt: Path) -> None:
     now = json.loads(json.dumps(cfg.trajectory()))
     was = state.get("config", {})
-    diff = [
-        f"{k}: {was.get(k)!r} -> {now.get(k)!r}"
-        for k in sorted(set(now) | set(was))
-        if was.get(k) != now.get(k)
-    ]
+    diff = [f"{k}: {was.get(k)!r} -> {now.get(k)!r}" for k in _changed_keys(was, now)]
     if state.get("model_class") != class_key(type(model)):
         diff.append(f"model: {state.get('model_class')} -> {class_key(type(model))}")
     args = _model_args(model)
     if "model_args" in state and state["model_args"] != args:
-        was_args = state["model_args"] or {}
-        changed = sorted(
-            k for k in set(was_args) | set(args or {}) if was_args.get(k) != (args or {}).get(k)
-        )
+        changed = _changed_keys(state["model_args"] or {}, args or {})
         diff.append(f"model args changed: {', '.join(changed) or 'registration'}")
     if state["step"] > cfg.max_steps:
         diff.append(f"max_steps {cfg.max_steps} < checkpoint step {state['step']}")

@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from lato2.data.dataset import collate
+from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics.threshold import best_threshold, f1_curve
 from lato2.models.vvae import VVAE
@@ -33,15 +33,7 @@ def calibrate_thresholds(
     device = next(model.parameters()).device
     curves: list[list[np.ndarray]] = [[] for _ in range(model.steps + 1)]
     for i in indices:
-        item = store.get(int(i), keys=TRAIN_KEYS)
-        batch = collate(
-            [
-                {
-                    k: torch.from_numpy(np.asarray(v)) if k in TRAIN_KEYS else v
-                    for k, v in item.items()
-                }
-            ]
-        )
+        batch = collate([as_tensors(store.get(int(i), keys=TRAIN_KEYS))])
         kwargs, targets = model_inputs(to_device(batch, device), model.fine_res)
         for k, lv in enumerate(model(**kwargs, targets=targets).decoded.levels):
             labels = lv.labels.cpu().numpy()

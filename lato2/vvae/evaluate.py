@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from lato2.data.dataset import collate
+from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics import vertex_metrics
 from lato2.models.vvae import VVAE, decoded_vertices
@@ -63,12 +63,7 @@ def evaluate_meshes(
     out: list[MeshResult] = []
     for s in range(0, len(indices), batch_size):
         items = [store.get(int(i), keys=EVAL_KEYS) for i in indices[s : s + batch_size]]
-        batch = collate(
-            [
-                {k: torch.from_numpy(np.asarray(v)) if k in EVAL_KEYS else v for k, v in it.items()}
-                for it in items
-            ]
-        )
+        batch = collate([as_tensors(it) for it in items])
         kwargs, _ = model_inputs(to_device(batch, device), model.fine_res)
         decoded = model(**kwargs).decoded
         for it, (cells, pos) in zip(items, decoded_vertices(decoded, model.fine_res), strict=True):

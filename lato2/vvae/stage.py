@@ -18,6 +18,7 @@ from torch import nn
 from lato2.config import Params
 from lato2.data.dataset import collate
 from lato2.data.store import SampleStore, open_store
+from lato2.metrics.threshold import spread
 from lato2.models.io import load_model, save_model
 from lato2.models.vvae import VVAE
 from lato2.models.vvae_loss import vvae_loss
@@ -61,7 +62,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         return vvae_loss(net(**kwargs, targets=targets), targets, cfg)
 
     def eval_fn(net: nn.Module) -> dict[str, float]:
-        return {k: v for k, v in mean_scores(evaluate_meshes(net, store, val)).items()}
+        return mean_scores(evaluate_meshes(net, store, val))
 
     train = train_dataset(store, params.data.use_synthetic)
     result = fit(
@@ -80,7 +81,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     model = result.model
     if cfg.calibrate_meshes:
         idx = [int(train.dataset.index[j]) for j in train.indices]
-        picked = idx[:: max(1, len(idx) // cfg.calibrate_meshes)][: cfg.calibrate_meshes]
+        picked = spread(idx, cfg.calibrate_meshes)
         model = model.with_thresholds(calibrate_thresholds(model, store, picked))
         save_model(model, out, "model")  # the checkpoint carries the thresholds it was scored at
         log.info(
