@@ -79,6 +79,7 @@ vvae:
   dec_blocks: 1
   cross_heads: 4
   latent_skip: true
+  vertex_code: false
   prune_threshold: 0.5
   prune_thresholds: []
   calibrate_meshes: 16
@@ -121,8 +122,8 @@ tvae:
   fourier_width: 48
   width: 64
   heads: 4
-  enc_depth: 4
-  dec_depth: 2
+  enc_depth: 3
+  dec_depth: 1
   mlp_ratio: 4.0
   latent_dim: 16
   rope: true
@@ -136,10 +137,13 @@ tvae:
   num_random_negatives: 8
   kl_weight: 0.0001
   neg_weight: 1.0
+  focal_gamma_neg: 4.0
+  focal_gamma_pos: 1.0
+  focal_clip: 0.05
   threshold: 0.5
   chunk_size: 65536
-  pair_mode: all
-  infer_knn_k: 32
+  pair_mode: knn
+  infer_knn_k: 64
   calibrate_meshes: 16
   max_vertices: 1024
   recover_max_degree: 8.0

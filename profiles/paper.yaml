@@ -20,6 +20,7 @@ synth:
 # (tests/test_config.py).
 vvae:
   vdf_downsample: true  # the paper's encoder (off at the CPU scale, see params.yaml)
+  vertex_code: false  # ours, for direct pooling only
   point_width: 128
   enc_base_channels: 64
   enc_max_channels: 512
@@ -48,5 +49,6 @@ tvae:
   dec_depth: 6
   latent_dim: 16
   edge_hidden: 256
+  pair_mode: all  # the paper's decoding (the CPU default scores kNN candidates)
   train:
     lr: 1.0e-4

@@ -27,8 +27,10 @@ class TVAEConfig(Section):
     fourier_width: int = Field(48, ge=6)  # sinusoid features, multiple of 6 (paper 768)
     width: int = Field(64, ge=8)  # transformer width
     heads: int = Field(4, ge=1)
-    enc_depth: int = Field(4, ge=1)  # alternating adjacency-masked / full blocks (paper 8)
-    dec_depth: int = Field(2, ge=1)  # unmasked decoder blocks
+    # alternating adjacency-masked / full blocks (paper 8); 3 = masked, full, masked
+    enc_depth: int = Field(3, ge=1)
+    # unmasked decoder blocks; at CPU scale 1 beat 2 (each full block dilutes the latent)
+    dec_depth: int = Field(1, ge=1)
     mlp_ratio: float = Field(4.0, gt=0)
     latent_dim: int = Field(16, ge=1)  # per-vertex topology latent (paper 16)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
@@ -46,11 +48,17 @@ class TVAEConfig(Section):
     num_random_negatives: int = Field(8, ge=0)  # easy negatives: uniform pairs *per vertex*
     kl_weight: float = Field(1e-4, ge=0)
     neg_weight: float = Field(1.0, gt=0)  # scale of the ASL negative term (see losses.py)
+    # asymmetric focal loss shape (first LATO: 4, 1, 0.05); 0, 0, 0 is BCE per positive
+    focal_gamma_neg: float = Field(4.0, ge=0)
+    focal_gamma_pos: float = Field(1.0, ge=0)
+    focal_clip: float = Field(0.05, ge=0, lt=1)
     # inference (lato2.topology.pairs)
     threshold: float = Field(0.5, gt=0, lt=1)  # keep pairs with probability >= threshold
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
-    pair_mode: Literal["all", "knn"] = "all"  # all pairs i<j, or kNN candidates
-    infer_knn_k: int = Field(32, ge=1)  # K of the kNN candidate mode
+    # kNN candidates (the CPU default: far pairs are barely trained on), or all pairs i<j
+    pair_mode: Literal["all", "knn"] = "knn"
+    # K of the kNN candidate mode; 64 reaches 98.6% of the true edges of our real meshes
+    infer_knn_k: int = Field(64, ge=1)
     calibrate_meshes: int = Field(16, ge=0)  # train meshes that pick `threshold`; 0 = keep it
     # stage (lato2.topology.tvae_stage)
     max_vertices: int = Field(1024, ge=2)  # bigger meshes are skipped in training, not in eval

@@ -173,7 +173,14 @@ def tvae_loss(out: TVAEOutput, batch: TopoBatch, config: TVAEConfig) -> dict[str
     per-vertex KL summed over latent channels."""
     if out.logits is None or batch.labels is None:
         raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
-    asl = asymmetric_focal_loss(out.logits, batch.labels, neg_weight=config.neg_weight)
+    asl = asymmetric_focal_loss(
+        out.logits,
+        batch.labels,
+        config.focal_gamma_neg,
+        config.focal_gamma_pos,
+        config.focal_clip,
+        neg_weight=config.neg_weight,
+    )
     kl = out.h.new_zeros(())
     if out.mu is not None and out.logvar is not None:
         kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()

@@ -134,7 +134,10 @@ class VVAE(nn.Module):
         self.pool_res = fine_res if down else latent_res
         enc_top = c.enc_channels(steps)
         self.point_net = PointEncoder(
-            c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
+            c.point_width,
+            c.enc_channels(0) if down else enc_top,
+            detail=0 if down else steps,
+            vertex_code=c.vertex_code and not down and steps > 0,
         )
         self.downs = nn.Sequential(
             *(
@@ -168,7 +171,7 @@ class VVAE(nn.Module):
                 c.width,
                 c.cross_heads,
                 c.backend,
-                LatentSkip(c.width, c.dec_channels(k), latent_res, steps)
+                LatentSkip(c.width, c.dec_channels(k), scale=2 ** (steps - k))
                 if c.latent_skip
                 else None,
             )
