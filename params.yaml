@@ -79,7 +79,6 @@ vvae:
   dec_blocks: 1
   cross_heads: 4
   latent_skip: true
-  vertex_code: false
   prune_threshold: 0.5
   prune_thresholds: []
   calibrate_meshes: 16

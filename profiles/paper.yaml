@@ -20,7 +20,6 @@ synth:
 # (tests/test_config.py).
 vvae:
   vdf_downsample: true  # the paper's encoder (off at the CPU scale, see params.yaml)
-  vertex_code: false  # ours, for direct pooling only
   point_width: 128
   enc_base_channels: 64
   enc_max_channels: 512

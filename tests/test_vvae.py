@@ -321,45 +321,6 @@ def test_latent_skip_codes_the_position_inside_the_latent_cell() -> None:
     assert not torch.allclose(out[0], out[2])
 
 
-def test_vertex_codes_name_the_fine_cells_of_true_vertices(store: Path) -> None:
-    """With a raw VDF, the codes of the first two VDF vectors (face corners or edge ends)
-    are sub-cells of ground-truth vertex voxels (the third of an edge point is the midpoint
-    of the opposite vertices), and nearly every vertex is named by some point."""
-    from lato2.grid import voxelize_tensor
-    from lato2.models.vvae_blocks import vertex_codes
-
-    it = open_store(store).get(0, keys=["points", "vdf", "fine_coords"])
-    pts, vdf = (torch.from_numpy(np.asarray(it[k])) for k in ("points", "vdf"))
-    scale = FINE // LATENT
-    ijk = voxelize_tensor(pts, LATENT)
-    code = vertex_codes(pts, vdf, ijk, LATENT, scale)
-    inside = code < scale**3
-    assert 0.3 < float(inside.float().mean()) < 1.0  # some vertices lie in other cells
-    sub = torch.stack([code // scale**2, code // scale % scale, code % scale], -1)
-    cells = ijk[:, None] * scale + sub  # [N,3,3] fine cells of the in-cell vertices
-    ends = {tuple(c) for c in cells[:, :2][inside[:, :2]].tolist()}
-    named = {tuple(c) for c in cells[inside].tolist()}
-    truth = {tuple(c) for c in np.asarray(it["fine_coords"]).tolist()}
-    assert ends <= truth and len(named & truth) >= 0.9 * len(truth)
-
-
-def test_vertex_code_needs_a_raw_vdf_store(store: Path) -> None:
-    from lato2.vvae.batch import check_vdf
-
-    s = open_store(store)
-    check_vdf(s, True)  # raw VDF: fine
-    s.params = {**s.params, "sample": {**s.params["sample"], "normalize_vdf": True}}
-    check_vdf(s, False)
-    with pytest.raises(ValueError, match="normalize_vdf"):
-        check_vdf(s, True)
-    m = _model(vdf_downsample=False, vertex_code=True)
-    assert m.point_net.code is not None and m.point_net.code.num_embeddings == 4**3 + 1
-    kw, t = model_inputs(_batch(store), FINE)
-    total, _ = vvae_loss(m(**kw, targets=t), t, m.config)
-    total.backward()
-    assert m.point_net.code.weight.grad.abs().sum() > 0
-
-
 def test_latent_skip_off_builds_without_it(store: Path) -> None:
     m = _model(latent_skip=False)
     assert all(up.skip is None for up in m.ups)

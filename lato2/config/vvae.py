@@ -52,9 +52,9 @@ class VVAEConfig(Section):
     cross_heads: int = Field(4, ge=1)
     # every decoder voxel also reads its ancestor latent token + its position in that cell
     latent_skip: bool = True
-    # direct pooling only (vdf_downsample off) with a raw VDF: each point adds a learned code
-    # of its VDF vertices' fine sub-cells (vvae_blocks.vertex_codes); not in the paper
-    vertex_code: bool = False
+    # what the skip reads: the latent-transformer output ("context") or the latent token
+    # before it ("latent"), so the decoder's attention cannot blur the per-cell code
+    skip_source: Literal["context", "latent"] = "context"
     prune_threshold: float = Field(0.5, gt=0, lt=1)
     # per-level thresholds, latent level first; () = prune_threshold everywhere. The stage
     # fills them by F1 on `calibrate_meshes` train meshes (lato2/vvae/calibrate.py)

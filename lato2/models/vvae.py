@@ -101,13 +101,14 @@ class UpLevel(nn.Module):
         self.cross = CrossBlock(c_out, ctx, math.gcd(c_out, heads))
 
     def forward(
-        self, x: SparseTensor, ctx: SparseTensor, ancestor: Tensor
+        self, x: SparseTensor, tokens: SparseTensor, ancestor: Tensor
     ) -> tuple[SparseTensor, Tensor, Tensor]:
-        """Children of ``x``, their prune logits and their ancestor rows in ``ctx``."""
+        """Children of ``x``, their prune logits and their ancestor rows in ``tokens`` (the
+        latent tokens the skip reads)."""
         x = self.pos(self.subdivide(x))
         ancestor = ancestor.repeat_interleave(8)
         if self.skip is not None:
-            x = self.skip(x, ctx.feats, ancestor)
+            x = self.skip(x, tokens.feats, ancestor)
         x = self.blocks(x)
         return x, self.head(x).squeeze(1), ancestor
 
@@ -134,10 +135,7 @@ class VVAE(nn.Module):
         self.pool_res = fine_res if down else latent_res
         enc_top = c.enc_channels(steps)
         self.point_net = PointEncoder(
-            c.point_width,
-            c.enc_channels(0) if down else enc_top,
-            detail=0 if down else steps,
-            vertex_code=c.vertex_code and not down and steps > 0,
+            c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
         )
         self.downs = nn.Sequential(
             *(
@@ -162,6 +160,7 @@ class VVAE(nn.Module):
         self.decoder = transformer(c.dec_depth, c.width, c.heads, c.mlp_ratio, window)
         self.dec_norm = nn.LayerNorm(c.width)
         self.latent_head = Head(c.width, 1)
+        self.skip_norm = nn.LayerNorm(c.width) if c.skip_source == "latent" else None
         self.to_levels = nn.Linear(c.width, c.dec_channels(steps))
         self.ups = nn.ModuleList(
             UpLevel(
@@ -221,15 +220,17 @@ class VVAE(nn.Module):
     # ------------------------------------------------------------------ decoder
     def decode(self, z: SparseTensor, targets: VertexTargets | None = None) -> Decoded:
         """Vertex voxels of latent ``z``; with ``targets``, teacher forcing."""
-        h = self.decoder(self.dec_pos(z.replace(self.from_latent(z.feats))))
+        tokens = self.from_latent(z.feats)
+        h = self.decoder(self.dec_pos(z.replace(tokens)))
         ctx = h.replace(self.dec_norm(h.feats))
+        skip = ctx if self.skip_norm is None else z.replace(self.skip_norm(tokens))
         logits = self.latent_head(ctx).squeeze(1)
         levels = [self._level(ctx, logits, targets, 0)]
         keep = levels[-1].keep
         x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
         ancestor = torch.nonzero(keep).flatten()  # row of each voxel's latent token in ctx
         for up in self.ups:
-            x, logits, ancestor = up(x, ctx, ancestor)
+            x, logits, ancestor = up(x, skip, ancestor)
             levels.append(self._level(x, logits, targets, len(levels)))
             keep = levels[-1].keep
             x, ancestor = up.cross(x.prune(keep), ctx), ancestor[keep]

@@ -86,17 +86,11 @@ class PointEncoder(nn.Module):
     vertex positions (relative to the same centre) enter as Fourier features resolving
     ``2^-detail`` of a voxel, so a coarse pooling grid can still hold fine positions."""
 
-    def __init__(
-        self, width: int, out_channels: int, detail: int = 0, vertex_code: bool = False
-    ) -> None:
+    def __init__(self, width: int, out_channels: int, detail: int = 0) -> None:
         super().__init__()
         self.fourier = FourierEmbed(6 * (detail + 2), width, max_log2=detail + 1)
         self.mlp1 = MLP(4 * width + 12, width, width)
         self.mlp2 = MLP(2 * width, width, out_channels)
-        self.scale = 2**detail
-        # one learned code per fine sub-cell of the pooling voxel (+1: "outside"), added to
-        # each point's output for each of its VDF vertices: see `vertex_codes`
-        self.code = nn.Embedding(self.scale**3 + 1, out_channels) if vertex_code else None
 
     def forward(
         self,
@@ -114,25 +108,7 @@ class PointEncoder(nn.Module):
         h = self.mlp1(torch.cat([pos, normals, unit], dim=1))
         pooled, p2v = scatter_pool(batch, ijk, h, res, batch_size, reduce="max")
         h = self.mlp2(torch.cat([h, pooled.feats.index_select(0, p2v)], dim=1))
-        if self.code is not None:
-            h = h + self.code(vertex_codes(points, vdf, ijk, res, self.scale)).sum(1)
         return pooled.replace(segment_reduce(h, p2v, pooled.num_voxels, "mean"))
-
-
-def vertex_codes(points: Tensor, vdf: Tensor, ijk: Tensor, res: int, scale: int) -> Tensor:
-    """[N,3] index of the fine sub-cell (``scale`` per axis) of each VDF vertex inside the
-    point's pooling voxel, ``scale^3`` for a vertex outside it.
-
-    Needs a raw VDF (``sample.normalize_vdf: false``): then ``p + d`` is the vertex itself.
-    The pooled mean of the codes is a linear sketch of which sub-cells hold vertices, the
-    form the decoder's `LatentSkip` reads; learning that map from Fourier features through
-    the point MLP is what the encoder was slowest at."""
-    v = points[:, None].double() + vdf.reshape(-1, 3, 3).double()
-    fine = ((v + 0.5) * (res * scale)).floor().long()
-    inside = (fine.div(scale, rounding_mode="floor") == ijk[:, None]).all(-1)
-    sub = fine.remainder(scale)
-    idx = (sub[..., 0] * scale + sub[..., 1]) * scale + sub[..., 2]
-    return torch.where(inside, idx, torch.full_like(idx, scale**3))
 
 
 def vdf_features(vdf: Tensor, offset: Tensor, res: int) -> tuple[Tensor, Tensor]:

@@ -29,16 +29,6 @@ def check_grid(store: SampleStore, fine_res: int, latent_res: int) -> None:
         )
 
 
-def check_vdf(store: SampleStore, vertex_code: bool) -> None:
-    """A model with vertex codes (``vvae.vertex_code`` with direct pooling) reads vertex
-    positions as point + VDF: a unit VDF has none."""
-    if vertex_code and store.params.get("sample", {}).get("normalize_vdf", False):
-        raise ValueError(
-            f"{store.path} stores a unit VDF (sample.normalize_vdf: true), but vvae.vertex_code "
-            "needs raw displacements; resample with normalize_vdf: false or turn vertex_code off"
-        )
-
-
 def train_dataset(store: SampleStore, use_synthetic: bool) -> Dataset:
     """The train split, without ``synth-*`` meshes when ``use_synthetic`` is off."""
     ds = MeshDataset(store, split="train", keys=TRAIN_KEYS)

@@ -17,7 +17,7 @@ from lato2.data.store import SampleStore
 from lato2.metrics import vertex_metrics
 from lato2.models.vvae import VVAE, decoded_vertices
 from lato2.train import to_device
-from lato2.vvae.batch import EVAL_KEYS, check_grid, check_vdf, model_inputs
+from lato2.vvae.batch import EVAL_KEYS, check_grid, model_inputs
 
 METRIC_KEYS: tuple[str, ...] = (
     "vertex_precision",
@@ -58,7 +58,6 @@ def evaluate_meshes(
 ) -> list[MeshResult]:
     """Scores of the meshes at store positions ``indices`` (model put in eval mode)."""
     check_grid(store, model.fine_res, model.latent_res)
-    check_vdf(store, model.point_net.code is not None)
     model.eval()
     device = next(model.parameters()).device
     out: list[MeshResult] = []

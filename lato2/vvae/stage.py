@@ -26,7 +26,7 @@ from lato2.train import fit
 from lato2.train.rng import seed_all
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
-from lato2.vvae.batch import check_grid, check_vdf, model_inputs, subsample_points, train_dataset
+from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
 from lato2.vvae.calibrate import calibrate_thresholds
 from lato2.vvae.evaluate import evaluate_meshes, mean_scores
 from lato2.vvae.plot import reconstruction_png
@@ -56,7 +56,6 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     val = _val_indices(store)
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     model = VVAE(cfg, fine, latent)
-    check_vdf(store, model.point_net.code is not None)
 
     def loss_fn(net: nn.Module, batch: dict[str, Any]) -> tuple[torch.Tensor, dict[str, float]]:
         kwargs, targets = model_inputs(subsample_points(batch, cfg.train_points), fine)
