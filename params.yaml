@@ -79,6 +79,7 @@ vvae:
   dec_blocks: 1
   cross_heads: 4
   latent_skip: true
+  skip_source: context
   prune_threshold: 0.5
   prune_thresholds: []
   calibrate_meshes: 16
