@@ -79,7 +79,7 @@ vvae:
   dec_blocks: 1
   cross_heads: 4
   latent_skip: true
-  skip_source: context
+  skip_source: latent
   prune_threshold: 0.5
   prune_thresholds: []
   calibrate_meshes: 16
@@ -159,7 +159,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 1800
+    max_steps: 4500
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

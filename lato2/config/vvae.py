@@ -54,7 +54,7 @@ class VVAEConfig(Section):
     latent_skip: bool = True
     # what the skip reads: the latent-transformer output ("context") or the latent token
     # before it ("latent"), so the decoder's attention cannot blur the per-cell code
-    skip_source: Literal["context", "latent"] = "context"
+    skip_source: Literal["context", "latent"] = "latent"
     prune_threshold: float = Field(0.5, gt=0, lt=1)
     # per-level thresholds, latent level first; () = prune_threshold everywhere. The stage
     # fills them by F1 on `calibrate_meshes` train meshes (lato2/vvae/calibrate.py)
