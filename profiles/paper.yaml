@@ -16,7 +16,7 @@ synth:
   count: 100000
   workers: 32
 # V-VAE: width 512, 8 heads, 32 latent channels (paper); depths and channels are ours, chosen
-# to give ~324M trainable parameters (latent skip included) against the paper's ~320M
+# to give ~317M trainable parameters (latent skip included) against the paper's ~320M
 # (tests/test_config.py).
 vvae:
   vdf_downsample: true  # the paper's encoder (off at the CPU scale, see params.yaml)
