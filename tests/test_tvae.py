@@ -335,6 +335,24 @@ def test_loss_is_deterministic_and_trains_every_parameter() -> None:
         model.loss(batch_of(v, e))
 
 
+def test_focal_knobs_reach_the_loss() -> None:
+    """``focal_gamma_neg = focal_gamma_pos = focal_clip = 0`` is BCE summed per positive."""
+    v, e = grid_mesh()
+    torch.manual_seed(9)
+    cfg = TVAEConfig(**TINY, kl_weight=0.0, focal_gamma_neg=0, focal_gamma_pos=0, focal_clip=0)
+    model = TVAE(cfg).eval()
+    batch = collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(1))
+    logits = model(batch).logits
+    bce = torch.nn.functional.binary_cross_entropy_with_logits(
+        logits, batch.labels, reduction="sum"
+    )
+    expected = bce / batch.labels.sum()
+    assert float(model.loss(batch)["loss"]) == pytest.approx(float(expected), rel=1e-5)
+    focal = TVAE(TVAEConfig(**TINY, kl_weight=0.0)).eval()
+    focal.load_state_dict(model.state_dict())
+    assert float(focal.loss(batch)["loss"]) < float(expected)  # the focal terms discount
+
+
 def test_deterministic_ablation_has_no_encoder_and_ignores_edges() -> None:
     torch.manual_seed(10)
     model = TVAE(TVAEConfig(**TINY, deterministic=True)).eval()

@@ -321,6 +321,34 @@ def test_latent_skip_codes_the_position_inside_the_latent_cell() -> None:
     assert not torch.allclose(out[0], out[2])
 
 
+@pytest.mark.parametrize("source", ["latent", "context"])
+def test_skip_source_picks_the_tokens_before_or_after_the_transformer(
+    store: Path, monkeypatch, source: str
+) -> None:
+    """With ``skip_source: latent`` the skip's tokens do not depend on the decoder's
+    transformer weights; with ``context`` they do."""
+    from lato2.models import vvae_blocks
+
+    seen: list[torch.Tensor] = []
+    orig = vvae_blocks.LatentSkip.forward
+
+    def spy(self, x, ctx, ancestor):  # type: ignore[no-untyped-def]
+        seen.append(ctx.clone())
+        return orig(self, x, ctx, ancestor)
+
+    monkeypatch.setattr(vvae_blocks.LatentSkip, "forward", spy)
+    kw, t = model_inputs(_batch(store), FINE)
+    m = _model(skip_source=source)
+    with torch.no_grad():
+        z = m.encode(**kw).mu
+        m.decode(z, t)
+        for p in m.decoder.parameters():
+            p.add_(torch.randn_like(p))
+        m.decode(z, t)
+    before, after = seen[0], seen[len(seen) // 2]
+    assert torch.equal(before, after) == (source == "latent")
+
+
 def test_latent_skip_off_builds_without_it(store: Path) -> None:
     m = _model(latent_skip=False)
     assert all(up.skip is None for up in m.ups)
