@@ -94,7 +94,7 @@ vvae:
   offset_weight: 1.0
   kl_weight: 1.0e-06
   backend: torch
-  train_points: 4096
+  train_points: 8192
   num_threads: 1
   plot_meshes: 4
   train:

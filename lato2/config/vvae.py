@@ -82,7 +82,7 @@ class VVAEConfig(Section):
     backend: Literal["torch", "spconv"] = "torch"
     # points per mesh fed to the encoder at each training step (a fresh random subset every
     # step; 0 = all stored points); evaluation always uses all of them
-    train_points: int = Field(4096, ge=0)
+    train_points: int = Field(8192, ge=0)
     # torch intra-op threads for train-vvae / eval-vvae; 0 = torch's default. On a small
     # shared CPU one thread is faster: sparse ops are gather/scatter bound and oversubscribed
     # threads stall each other
