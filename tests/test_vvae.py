@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from lato2.config import Params, parse_params
 from lato2.config.vvae import VVAEConfig
 from lato2.data import open_store
-from lato2.data.dataset import collate
+from lato2.data.dataset import as_tensors, collate
 from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
@@ -78,12 +78,7 @@ def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _batch(store: Path, n: int = 2) -> dict:
     s = open_store(store)
     items = [s.get(i, keys=TRAIN_KEYS) for i in range(n)]
-    return collate(
-        [
-            {k: torch.from_numpy(np.asarray(v)) if k in TRAIN_KEYS else v for k, v in it.items()}
-            for it in items
-        ]
-    )
+    return collate([as_tensors(it) for it in items])
 
 
 def _model(**over: object) -> VVAE:

@@ -228,7 +228,7 @@ class VVAE(nn.Module):
         levels = [self._level(ctx, logits, targets, 0)]
         keep = levels[-1].keep
         x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
-        ancestor = torch.nonzero(keep).flatten()  # row of each voxel's latent token in ctx
+        ancestor = torch.nonzero(keep).flatten()  # its latent token row (in ctx and skip)
         for up in self.ups:
             x, logits, ancestor = up(x, skip, ancestor)
             levels.append(self._level(x, logits, targets, len(levels)))
