@@ -86,6 +86,8 @@ vvae:
   prune_prior: 0.01
   offset_head: true
   vdf_downsample: false
+  vertex_pool: true
+  sketch_readout: true
   focal_weight: 1.0
   focal_level_weights: []
   focal_gamma_neg: 4.0

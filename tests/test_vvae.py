@@ -11,7 +11,7 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from lato2.config import Params, parse_params
+from lato2.config import Params, ParamsError, parse_params
 from lato2.config.vvae import VVAEConfig
 from lato2.data import open_store
 from lato2.data.dataset import as_tensors, collate
@@ -91,7 +91,10 @@ def test_encoder_ignores_point_order(store: Path) -> None:
     m = _model().eval()
     kw, _ = model_inputs(b, FINE)
     perm = torch.randperm(len(b["points"]), generator=torch.Generator().manual_seed(1))
-    kw_p = {**kw, **{k: kw[k][perm] for k in ("points", "normals", "vdf", "points_batch")}}
+    kw_p = {
+        **kw,
+        **{k: kw[k][perm] for k in ("points", "normals", "vdf", "vdf_mode", "points_batch")},
+    }
     with torch.no_grad():
         a, p = m.encode(**kw), m.encode(**kw_p)
     assert torch.equal(a.mu.coords, p.mu.coords)
@@ -184,6 +187,8 @@ def test_loss_goes_down(store: Path) -> None:
         {"vdf_downsample": False},
         {"attention": "window", "window": 4},
         {"latent_support": "points"},
+        {"vertex_pool": True},
+        {"vertex_pool": True, "vdf_downsample": True, "latent_support": "points"},
     ],
 )
 def test_ablation_switches_build_and_run(store: Path, over: dict) -> None:
@@ -215,6 +220,21 @@ def test_bad_inputs_are_errors(store: Path) -> None:
     kw, _ = model_inputs(_batch(store), FINE)
     with pytest.raises(ValueError, match="support"):
         _model().encode(**{**kw, "support": None})
+    with pytest.raises(ValueError, match="turn vertex_pool on"):
+        VVAEConfig(vertex_pool=False, sketch_readout=True)
+    with pytest.raises(ParamsError, match="normalize_vdf"):
+        parse_params({"sample": {"normalize_vdf": True}, "vvae": {"vertex_pool": True}})
+
+
+def test_a_unit_vdf_store_is_refused_by_a_vertex_pool_model(store: Path, monkeypatch) -> None:
+    from lato2.vvae.batch import check_grid
+
+    s = open_store(store)
+    check_grid(s, FINE, LATENT, raw_vdf=True)  # the test store is raw
+    monkeypatch.setitem(s.params, "sample", {**s.params["sample"], "normalize_vdf": True})
+    check_grid(s, FINE, LATENT, raw_vdf=False)
+    with pytest.raises(ValueError, match="unit VDF"):
+        check_grid(s, FINE, LATENT, raw_vdf=True)
 
 
 @pytest.mark.slow
@@ -366,6 +386,69 @@ def test_vdf_features_give_raw_vertices_in_half_voxels() -> None:
     want = ((v.double() - centre[:, None]) * 2 * res).clamp(-VDF_REACH, VDF_REACH) / VDF_REACH
     torch.testing.assert_close(verts.double(), want, atol=1e-4, rtol=0)
     torch.testing.assert_close(unit.reshape(64, 3, 3).norm(dim=-1), torch.ones(64, 3))
+
+
+def test_vertex_pool_sketches_the_vdf_vertices_sub_cells(store: Path) -> None:
+    """With one-hot codes the pooled sum is each latent cell's sub-cell occupancy by the
+    VDF's vertices: all of them mesh vertices (no edge-point pseudo-vertex), most of the
+    mesh's vertex cells, and a latent cell's count of such cells."""
+    from lato2.models.vvae_blocks import VertexPool
+
+    b = _batch(store, n=2)
+    kw, t = model_inputs(b, FINE)
+    s = FINE // LATENT
+    pool = VertexPool(s**3, s)
+    with torch.no_grad():
+        pool.codes[0].weight.copy_(torch.eye(s**3))
+        pool.offset.weight.zero_()
+        pool.offset.bias.zero_()
+        v = pool(kw["points"], kw["vdf"], kw["vdf_mode"], kw["points_batch"], LATENT, 2)
+    row, sub = torch.nonzero(v.feats > 0.5, as_tuple=True)
+    assert torch.equal(v.feats, (v.feats > 0.5).float())  # each sub-cell at most once
+    c = v.coords[row]
+    local = torch.stack([sub // (s * s), sub // s % s, sub % s], dim=1)
+    got = set(map(tuple, torch.cat([c[:, :1], c[:, 1:] * s + local], 1).tolist()))
+    true = set(map(tuple, t.coords.tolist()))
+    assert len(got & true) >= 0.99 * len(got)  # no pseudo-vertices
+    assert len(got & true) >= 0.9 * len(true)
+    # the edge points' third slot is not a vertex: treating it as one adds false cells
+    fake = kw["vdf_mode"].clone().fill_(0)
+    with torch.no_grad():
+        w = pool(kw["points"], kw["vdf"], fake, kw["points_batch"], LATENT, 2)
+    assert float(w.feats.sum()) > float(v.feats.sum()) * 1.05
+
+
+@pytest.mark.parametrize("tree", [False, True])
+def test_sketch_readout_ranks_true_fine_cells_first_at_init(store: Path, tree: bool) -> None:
+    """A fresh model's latent is the pool's sketch, and the matched filter reads it back:
+    under teacher forcing the fine level's sketch logits already separate the true cells
+    from their siblings, before any training (with the tree code, every level's do)."""
+    m = _model(vertex_pool=True, sketch_readout=True, sketch_tree=tree).eval()
+    kw, t = model_inputs(_batch(store), FINE)
+    seen: dict[int, torch.Tensor] = {}
+    orig = m._sketch_logits
+
+    def spy(k, coords, z, ancestor):
+        out = orig(k, coords, z, ancestor)
+        seen[k] = out
+        return out
+
+    m._sketch_logits = spy
+    with torch.no_grad():
+        out = m(**kw, targets=t)
+    for k in range(m.steps) if tree else [m.steps - 1]:
+        score, label = seen[k], out.decoded.levels[k + 1].labels
+        pos, neg = score[label], score[~label]
+        auc = (pos[:, None] > neg[None, :]).float().mean()
+        assert auc > 0.9, (k, float(auc))
+    # the matched filter is additive on the head's logits, per level
+    assert m.sketch_scale is not None and m.sketch_scale.shape == (m.steps,)
+
+
+def test_vertex_pool_needs_the_point_modes(store: Path) -> None:
+    kw, _ = model_inputs(_batch(store), FINE)
+    with pytest.raises(ValueError, match="vdf_mode"):
+        _model(vertex_pool=True).encode(**{**kw, "vdf_mode": None})
 
 
 def test_fresh_transformer_and_position_code_are_identity(store: Path) -> None:

@@ -42,6 +42,11 @@ class Params(Section):
     def _grids(self) -> Params:
         if self.grid.latent_res > self.grid.fine_res:
             raise ValueError("grid.latent_res must be <= grid.fine_res")
+        if self.vvae.vertex_pool and self.sample.normalize_vdf:
+            raise ValueError(
+                "vvae.vertex_pool reads the vertices p + d of a raw VDF: it needs "
+                "sample.normalize_vdf: false (or vvae.vertex_pool: false)"
+            )
         return self
 
 

@@ -34,6 +34,8 @@ class TVAEConfig(Section):
     mlp_ratio: float = Field(4.0, gt=0)
     latent_dim: int = Field(16, ge=1)  # per-vertex topology latent (paper 16)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
+    # RoPE frequencies per axis are base^(-k/F), k < F = head_dim // 6 (in radians per bin)
+    rope_base: float = Field(10000.0, gt=1)
     edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
     # symmetric bilinear pair term (0 = the paper's head). 16 raised 1200-step val edge F1

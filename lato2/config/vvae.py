@@ -69,6 +69,16 @@ class VVAEConfig(Section):
     # budget the strided path never learned which latent cells hold vertices (README table);
     # the paper profile turns it on.
     vdf_downsample: bool = False
+    # add to the latent mean a sketch of the VDF's own vertices (p + d, raw VDF only): per
+    # latent cell the sum of a learned code per fine sub-cell holding one
+    # (lato2.models.vvae_blocks.VertexPool). Ours, not the paper's; the paper profile is off
+    vertex_pool: bool = True
+    # read those codes back in the decoder as a matched filter added to each level's prune
+    # logits (needs vertex_pool; lato2.models.vvae.VVAE._sketch_logits)
+    sketch_readout: bool = True
+    # the pool's code of a fine cell: one code per fine sub-cell (false), or the sum of one
+    # code per decoder level of the sub-cell holding it there (true; VertexPool docstring)
+    sketch_tree: bool = False
     # loss weights
     focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
     focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
@@ -99,6 +109,8 @@ class VVAEConfig(Section):
             raise ValueError("enc_base_channels must be <= enc_max_channels")
         if self.dec_base_channels > self.dec_max_channels:
             raise ValueError("dec_base_channels must be <= dec_max_channels")
+        if self.sketch_readout and not self.vertex_pool:
+            raise ValueError("sketch_readout reads the vertex_pool codes: turn vertex_pool on")
         if any(not 0 < t < 1 for t in self.prune_thresholds):
             raise ValueError("prune_thresholds must lie in (0, 1)")
         if any(w < 0 for w in self.focal_level_weights):
@@ -128,6 +140,8 @@ class VVAEConfig(Section):
 
 PAPER_SIZES: dict[str, object] = dict(
     vdf_downsample=True,
+    vertex_pool=False,  # the paper profile keeps the release's unit VDF
+    sketch_readout=False,
     point_width=128,
     enc_base_channels=64,
     enc_max_channels=512,

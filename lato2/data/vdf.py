@@ -24,9 +24,19 @@ from lato2.data.adjacency import edge_adjacency
 from lato2.mesh.errors import DegenerateMeshError
 from lato2.mesh.polymesh import PolyMesh
 
-__all__ = ["MODES", "DegenerateMeshError", "VdfSample", "canonical_rank", "sample_vdf"]
+__all__ = [
+    "MODES",
+    "PSEUDO_THIRD_MODES",
+    "DegenerateMeshError",
+    "VdfSample",
+    "canonical_rank",
+    "sample_vdf",
+]
 
 MODES: tuple[str, ...] = ("face_area", "face_uniform", "edge_length", "edge_uniform")
+# modes whose third displacement points at a pseudo-vertex (an edge point's opposite midpoint),
+# not at a mesh vertex; the other slots of every mode are mesh vertices
+PSEUDO_THIRD_MODES: tuple[int, ...] = (MODES.index("edge_length"), MODES.index("edge_uniform"))
 DEGENERATE_CROSS = 1e-12  # |cross| at or below this: a zero-area triangle (unit-cube space)
 NORMALIZE_EPS = 1e-8  # as the release: d / (|d| + eps)
 

@@ -43,7 +43,7 @@ class TVAE(nn.Module):
     def __init__(self, config: TVAEConfig | None = None) -> None:
         super().__init__()
         c = self.config = config if config is not None else TVAEConfig()
-        self.rope = Rope3D(c.width // c.heads) if c.rope else None
+        self.rope = Rope3D(c.width // c.heads, c.rope_base) if c.rope else None
 
         def blocks(n: int) -> nn.ModuleList:
             return nn.ModuleList(Block(c.width, c.heads, c.mlp_ratio) for _ in range(n))

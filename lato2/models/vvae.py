@@ -28,16 +28,24 @@ from lato2.models.vvae_blocks import (
     PointEncoder,
     PosEmbed,
     ResBlock,
+    VertexPool,
+    sub_cell_index,
     transformer,
 )
 from lato2.models.vvae_targets import VertexTargets
 from lato2.sparse import SparseSubdivide, SparseTensor
+from lato2.sparse.pool import scatter_onto
 from lato2.sparse.tensor import voxel_keys
 
 # Initial posterior log-variance. With the default 0 the sampled latent starts as unit noise
 # over a near-zero mean and the decoder sees no signal for the first hundreds of steps; a
 # small KL weight then barely pulls it back. Starting near-deterministic lets pruning learn.
 INIT_LOGVAR = -6.0
+
+
+# initial matched-filter scale: a vertex's own code has squared norm ~1 (`VertexPool`), so a
+# voxel holding one gains ~+4 on its logit, an empty one ~0 plus cross-talk
+SKETCH_SCALE_INIT = 4.0
 
 
 @dataclass
@@ -137,6 +145,18 @@ class VVAE(nn.Module):
         self.point_net = PointEncoder(
             c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
         )
+        self.vertex_pool = (
+            VertexPool(c.latent_channels, fine_res // latent_res, c.sketch_tree)
+            if c.vertex_pool
+            else None
+        )
+        # per level: scale of the matched-filter logit that reads the pool's sketch back
+        # (without the tree code the init shrinks with the number of fine codes a level's
+        # voxel sums: a coarse voxel's count is large and its cross-talk too)
+        self.sketch_scale = None
+        if c.sketch_readout:
+            shrink = 1.0 if c.sketch_tree else 8.0 ** (torch.arange(steps) + 1.0 - steps)
+            self.sketch_scale = nn.Parameter(SKETCH_SCALE_INIT * torch.ones(steps) * shrink)
         self.downs = nn.Sequential(
             *(
                 DownBlock(c.enc_channels(k - 1), c.enc_channels(k), c.enc_blocks, c.backend)
@@ -154,6 +174,9 @@ class VVAE(nn.Module):
         with torch.no_grad():  # start with little posterior noise (std e^-3): see INIT_LOGVAR
             self.to_latent.weight[c.latent_channels :].zero_()
             self.to_latent.bias[c.latent_channels :].fill_(INIT_LOGVAR)
+            if c.vertex_pool:  # the latent starts as the pool's sketch; the encoder adds to it
+                self.to_latent.weight[: c.latent_channels].zero_()
+                self.to_latent.bias[: c.latent_channels].zero_()
 
         self.from_latent = nn.Linear(c.latent_channels, c.width)
         self.dec_pos = PosEmbed(c.width)
@@ -190,9 +213,11 @@ class VVAE(nn.Module):
         points_batch: Tensor,
         batch_size: int,
         support: Tensor | None = None,
+        vdf_mode: Tensor | None = None,
     ) -> Posterior:
         """Posterior on the latent voxels. ``support`` [M,4] (the store's coarse_coords with
-        their batch index) is required when ``latent_support == "store"``."""
+        their batch index) is required when ``latent_support == "store"``, ``vdf_mode`` [P]
+        (each point's sampling mode) when ``vertex_pool`` is on."""
         x = self.point_net(points, normals, vdf, points_batch, self.pool_res, batch_size)
         x = self.downs(x)
         x = x.replace(self.to_width(self.enc_in_norm(x.feats)))
@@ -202,6 +227,11 @@ class VVAE(nn.Module):
             x = self._on_support(x, support)
         h = self.encoder(self.enc_pos(x))
         mu, logvar = self.to_latent(self.enc_norm(h.feats)).chunk(2, dim=1)
+        if self.vertex_pool is not None:
+            if vdf_mode is None:
+                raise ValueError("vertex_pool needs vdf_mode (the store's per-point 'mode')")
+            v = self.vertex_pool(points, vdf, vdf_mode, points_batch, self.latent_res, batch_size)
+            mu = mu + scatter_onto(h, v)
         return Posterior(h.replace(mu), logvar)
 
     def _on_support(self, x: SparseTensor, support: Tensor) -> SparseTensor:
@@ -229,8 +259,10 @@ class VVAE(nn.Module):
         keep = levels[-1].keep
         x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
         ancestor = torch.nonzero(keep).flatten()  # its latent token row (in ctx and skip)
-        for up in self.ups:
+        for k, up in enumerate(self.ups):
             x, logits, ancestor = up(x, skip, ancestor)
+            if self.sketch_scale is not None:
+                logits = logits + self._sketch_logits(k, x.coords, z.feats, ancestor)
             levels.append(self._level(x, logits, targets, len(levels)))
             keep = levels[-1].keep
             x, ancestor = up.cross(x.prune(keep), ctx), ancestor[keep]
@@ -239,6 +271,19 @@ class VVAE(nn.Module):
         else:
             offsets = torch.tanh(self.offset_head(x))
         return Decoded(levels, x.coords, offsets, z.batch_size)
+
+    def _sketch_logits(self, k: int, coords: Tensor, z: Tensor, ancestor: Tensor) -> Tensor:
+        """The `VertexPool` code, read back as a matched filter: at decoder level ``k`` (0 =
+        the first subdivision) a voxel's logit gains ``scale_k <R[q], z>``, where ``R[q]``
+        is the pool's code of the voxel's sub-cell at that level and ``z`` its ancestor
+        latent. For a latent that is the pool's sum of codes this is, at init, the count of
+        vertices in the voxel plus cross-talk, so the fine levels start from a working
+        read-out instead of learning one per sub-cell from a few samples a step."""
+        assert self.vertex_pool is not None and self.sketch_scale is not None
+        s = 2 ** (k + 1)
+        idx = sub_cell_index(coords[:, 1:] % s, s, s)
+        read = self.vertex_pool.level_codes(k).index_select(0, idx) * z.index_select(0, ancestor)
+        return self.sketch_scale[k] * read.sum(1)
 
     def _level(
         self, x: SparseTensor, logits: Tensor, targets: VertexTargets | None, index: int
@@ -270,9 +315,10 @@ class VVAE(nn.Module):
         batch_size: int,
         support: Tensor | None = None,
         targets: VertexTargets | None = None,
+        vdf_mode: Tensor | None = None,
     ) -> VVAEOutput:
         """Encode, sample (the mean in eval mode), decode."""
-        post = self.encode(points, normals, vdf, points_batch, batch_size, support)
+        post = self.encode(points, normals, vdf, points_batch, batch_size, support, vdf_mode)
         z = post.sample() if self.training else post.mu
         return VVAEOutput(post, self.decode(z, targets))
 

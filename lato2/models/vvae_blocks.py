@@ -7,9 +7,12 @@ stacks start stable.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor, nn
 
+from lato2.data.vdf import PSEUDO_THIRD_MODES
 from lato2.grid import to_offset_tensor, voxelize_tensor
 from lato2.models.layers import MLP, FourierEmbed
 from lato2.sparse import (
@@ -21,6 +24,7 @@ from lato2.sparse import (
     scatter_pool,
 )
 from lato2.sparse.pool import segment_reduce
+from lato2.sparse.tensor import decode_keys, voxel_keys
 
 VDF_REACH = 2.0  # VDF vertex positions are clipped at this many half-voxels of the pool grid
 
@@ -109,6 +113,82 @@ class PointEncoder(nn.Module):
         pooled, p2v = scatter_pool(batch, ijk, h, res, batch_size, reduce="max")
         h = self.mlp2(torch.cat([h, pooled.feats.index_select(0, p2v)], dim=1))
         return pooled.replace(segment_reduce(h, p2v, pooled.num_voxels, "mean"))
+
+
+class VertexPool(nn.Module):
+    """The VDF's own vertices, pooled into the voxel that holds each.
+
+    With a raw VDF, ``p + d`` is a mesh vertex (except an edge point's third, pseudo slot,
+    see `lato2.data.vdf.PSEUDO_THIRD_MODES`). Each distinct fine cell those vertices land in
+    contributes a code plus a linear map of its mean sub-voxel offset; a pooling voxel sums
+    them. The sum is a linear sketch of which sub-cells hold vertices, which the decoder
+    reads back per position (`LatentSkip`, and `level_codes` as a matched filter). Learning
+    it from Fourier features through the point MLP and a mean over points (weighted by how
+    many points see each vertex) was what the encoder was slowest at.
+
+    ``tree=False``: one learned code per fine sub-cell (``scale^3``). ``tree=True``: a fine
+    cell's code is the sum of one code per decoder level of the sub-cell holding it there
+    (``8, 64, ..., scale^3`` codes), so every level's matched filter reads its own code
+    against the cross-talk of a few codes per vertex, instead of summing the fine codes of
+    many sub-cells (a coarse voxel's sum drowns in its cross-talk)."""
+
+    def __init__(self, out_channels: int, scale: int, tree: bool = False) -> None:
+        super().__init__()
+        self.scale, self.tree = scale, tree
+        self.levels = int(round(math.log2(scale))) if scale > 1 else 0
+        if 2**self.levels != scale:
+            raise ValueError(f"VertexPool scale must be a power of 2, got {scale}")
+        sizes = [8**k for k in range(1, self.levels + 1)] if tree else [scale**3]
+        self.codes = nn.ModuleList(nn.Embedding(n, out_channels) for n in sizes)
+        for code in self.codes:
+            # unit squared norm per code: a matched filter then reads a vertex's own code as
+            # ~1 and another's as ~N(0, 1/C)
+            nn.init.normal_(code.weight, std=out_channels**-0.5)
+        self.offset = _zero_(nn.Linear(3, out_channels))  # learned; noise on the codes at init
+
+    def level_codes(self, k: int) -> Tensor:
+        """The code of each sub-cell at decoder level ``k`` (0 = the first subdivision,
+        ``(2^(k+1))^3`` sub-cells of a pooling voxel), for the decoder's matched filter."""
+        s = 2 ** (k + 1)
+        if self.tree:
+            return self.codes[k].weight
+        big = self.scale
+        w = self.codes[0].weight.view(s, big // s, s, big // s, s, big // s, -1)
+        return w.sum((1, 3, 5)).reshape(s**3, -1)
+
+    def _code(self, cell: Tensor) -> Tensor:
+        if not self.tree:
+            return self.codes[0](sub_cell_index(cell, self.scale, self.scale))
+        out = 0
+        for k, code in enumerate(self.codes):
+            out = out + code(sub_cell_index(cell, 2 ** (k + 1), self.scale))
+        return out
+
+    def forward(
+        self, points: Tensor, vdf: Tensor, mode: Tensor, batch: Tensor, res: int, batch_size: int
+    ) -> SparseTensor:
+        fine = res * self.scale
+        verts = points[:, None].double() + vdf.reshape(-1, 3, 3).double()
+        real = torch.ones(verts.shape[:2], dtype=torch.bool, device=points.device)
+        real[:, 2] = ~torch.isin(mode.long(), torch.tensor(PSEUDO_THIRD_MODES, device=mode.device))
+        v, b = verts[real], batch[:, None].expand(-1, 3)[real]
+        cells = voxelize_tensor(v, fine)
+        coords = torch.cat([b[:, None].long(), cells], dim=1)
+        keys, inv = torch.unique(voxel_keys(coords, fine), sorted=True, return_inverse=True)
+        off = segment_reduce(
+            to_offset_tensor(v, cells, fine).to(points.dtype), inv, keys.numel(), "mean"
+        )
+        cell = decode_keys(keys, fine)
+        feats = self._code(cell[:, 1:]) + self.offset(off)
+        parent = torch.cat([cell[:, :1], cell[:, 1:] // self.scale], dim=1)
+        return scatter_pool(parent[:, 0], parent[:, 1:], feats, res, batch_size, "sum")[0]
+
+
+def sub_cell_index(cells: Tensor, s: int, scale: int) -> Tensor:
+    """Flat index in ``[0, s^3)`` of the sub-cell (``s`` per axis) holding each fine cell
+    ``cells [N,3]`` inside its pooling voxel of ``scale`` fine cells per axis."""
+    local = cells // (scale // s) % s
+    return (local[:, 0] * s + local[:, 1]) * s + local[:, 2]
 
 
 def vdf_features(vdf: Tensor, offset: Tensor, res: int) -> tuple[Tensor, Tensor]:

@@ -10,14 +10,14 @@ from torch import Tensor
 from lato2.sparse.kernel_map import down_map
 from lato2.sparse.tensor import SparseTensor, decode_keys, voxel_keys
 
-Reduce = Literal["mean", "max"]
-_TORCH_REDUCE = {"mean": "mean", "max": "amax"}
+Reduce = Literal["mean", "max", "sum"]
+_TORCH_REDUCE = {"mean": "mean", "max": "amax", "sum": "sum"}
 
 
 def segment_reduce(values: Tensor, index: Tensor, size: int, reduce: Reduce) -> Tensor:
     """``out[j] = reduce(values[index == i])`` over rows; every j in [0, size) must be hit."""
     if reduce not in _TORCH_REDUCE:
-        raise ValueError(f"reduce must be 'mean' or 'max', got {reduce!r}")
+        raise ValueError(f"reduce must be 'mean', 'max' or 'sum', got {reduce!r}")
     out = values.new_zeros(size, values.shape[1])
     idx = index[:, None].expand_as(values)
     return out.scatter_reduce(0, idx, values, _TORCH_REDUCE[reduce], include_self=False)
@@ -55,8 +55,23 @@ def scatter_pool(
 
 
 def downsample_pool(x: SparseTensor, reduce: Reduce = "mean") -> SparseTensor:
-    """Mean/max of each 2x2x2 block's active voxels, at ``unique(coords // 2)`` (the same
+    """Mean/max/sum of each 2x2x2 block's active voxels, at ``unique(coords // 2)`` (the same
     voxels as ``down_conv3d``, so a residual skip lines up row for row)."""
     m = down_map(x)
     pooled = segment_reduce(x.feats, m.parent, m.coords.shape[0], reduce)
     return SparseTensor(m.coords, pooled, x.res // 2, x.batch_size, cache=m.cache, check=False)
+
+
+def scatter_onto(x: SparseTensor, v: SparseTensor) -> Tensor:
+    """Features of ``v`` on the rows of ``x`` (zero where ``x`` has a voxel ``v`` lacks);
+    voxels of ``v`` that ``x`` lacks are dropped. Same res, same channels."""
+    if x.res != v.res:
+        raise ValueError(f"scatter_onto needs one res, got {x.res} and {v.res}")
+    keys, order = torch.sort(voxel_keys(x.coords, x.res))
+    q = voxel_keys(v.coords, v.res)
+    out = v.feats.new_zeros(x.num_voxels, v.num_channels)
+    if keys.numel() == 0 or q.numel() == 0:
+        return out
+    pos = torch.searchsorted(keys, q).clamp_(max=keys.numel() - 1)
+    hit = keys[pos] == q
+    return out.index_add(0, order[pos[hit]], v.feats[hit])

@@ -13,19 +13,34 @@ from lato2.data.dataset import MeshDataset
 from lato2.data.store import SampleStore
 from lato2.models.vvae_targets import VertexTargets
 
-TRAIN_KEYS = ("points", "normals", "vdf", "fine_coords", "fine_offsets", "coarse_coords")
-POINT_ARRAYS = ("points", "normals", "vdf")
+TRAIN_KEYS = (
+    "points",
+    "normals",
+    "vdf",
+    "mode",
+    "fine_coords",
+    "fine_offsets",
+    "coarse_coords",
+)
+POINT_ARRAYS = ("points", "normals", "vdf", "mode")
 EVAL_KEYS = (*TRAIN_KEYS, "vertices")
 
 
-def check_grid(store: SampleStore, fine_res: int, latent_res: int) -> None:
-    """A store sampled on another grid would give silently wrong targets: refuse it."""
+def check_grid(store: SampleStore, fine_res: int, latent_res: int, raw_vdf: bool = False) -> None:
+    """A store sampled on another grid would give silently wrong targets, and one with unit
+    VDF vectors wrong vertex positions for a ``raw_vdf`` model (`VertexPool`): refuse it."""
     grid = store.params.get("grid", {})
     have = (grid.get("fine_res"), grid.get("latent_res"))
     if have != (fine_res, latent_res):
         raise ValueError(
             f"{store.path} was sampled with grid fine_res/latent_res {have}, but the model uses "
             f"{(fine_res, latent_res)}; resample the store or change grid params"
+        )
+    if raw_vdf and store.params.get("sample", {}).get("normalize_vdf", False):
+        raise ValueError(
+            f"{store.path} holds unit VDF vectors (sample.normalize_vdf: true), but the model's "
+            "vvae.vertex_pool reads the vertices p + d of a raw VDF; resample the store with "
+            "sample.normalize_vdf: false or turn vvae.vertex_pool off"
         )
 
 
@@ -55,6 +70,7 @@ def model_inputs(batch: dict[str, Any], fine_res: int) -> tuple[dict[str, Any], 
         "points": batch["points"],
         "normals": batch["normals"],
         "vdf": batch["vdf"],
+        "vdf_mode": batch["mode"],
         "points_batch": batch["points_batch"],
         "batch_size": len(batch["id"]),
         "support": support,

@@ -57,7 +57,7 @@ def evaluate_meshes(
     model: VVAE, store: SampleStore, indices: Sequence[int], batch_size: int = 4
 ) -> list[MeshResult]:
     """Scores of the meshes at store positions ``indices`` (model put in eval mode)."""
-    check_grid(store, model.fine_res, model.latent_res)
+    check_grid(store, model.fine_res, model.latent_res, model.config.vertex_pool)
     model.eval()
     device = next(model.parameters()).device
     out: list[MeshResult] = []

@@ -52,7 +52,7 @@ def train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[
 def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     store, out, cfg = open_store(store_path), Path(out), params.vvae
     fine, latent = params.grid.fine_res, params.grid.latent_res
-    check_grid(store, fine, latent)
+    check_grid(store, fine, latent, cfg.vertex_pool)
     val = _val_indices(store)
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     model = VVAE(cfg, fine, latent)
