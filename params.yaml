@@ -88,6 +88,7 @@ vvae:
   vdf_downsample: false
   vertex_pool: true
   sketch_readout: true
+  sketch_tree: true
   focal_weight: 1.0
   focal_level_weights: []
   focal_gamma_neg: 4.0
@@ -129,6 +130,7 @@ tvae:
   mlp_ratio: 4.0
   latent_dim: 16
   rope: true
+  rope_base: 10000.0
   edge_hidden: 128
   edge_depth: 1
   edge_rank: 0

@@ -22,6 +22,7 @@ vvae:
   vdf_downsample: true  # the paper's encoder (off at the CPU scale, see params.yaml)
   vertex_pool: false  # needs a raw VDF; the paper's encoder learns it from unit vectors
   sketch_readout: false
+  sketch_tree: false
   point_width: 128
   enc_base_channels: 64
   enc_max_channels: 512

@@ -78,7 +78,7 @@ class VVAEConfig(Section):
     sketch_readout: bool = True
     # the pool's code of a fine cell: one code per fine sub-cell (false), or the sum of one
     # code per decoder level of the sub-cell holding it there (true; VertexPool docstring)
-    sketch_tree: bool = False
+    sketch_tree: bool = True
     # loss weights
     focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
     focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
@@ -142,6 +142,7 @@ PAPER_SIZES: dict[str, object] = dict(
     vdf_downsample=True,
     vertex_pool=False,  # the paper profile keeps the release's unit VDF
     sketch_readout=False,
+    sketch_tree=False,
     point_width=128,
     enc_base_channels=64,
     enc_max_channels=512,
