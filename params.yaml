@@ -163,7 +163,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 4500
+    max_steps: 3600
     checkpoint_every: 300
     log_every: 10
     eval_every: 0
