@@ -472,3 +472,14 @@ def test_fresh_posterior_is_near_deterministic() -> None:
     mu, logvar = m.encode(b)
     assert torch.allclose(logvar, torch.full_like(logvar, INIT_LOGVAR))
     assert float(mu.detach().abs().max()) > 0
+
+
+def test_rope_base_sets_the_rotary_frequencies() -> None:
+    """``tvae.rope_base`` reaches the model: per-axis frequencies ``base^(-k/F)``."""
+    for base in (10000.0, 100.0):
+        m = TVAE(TVAEConfig(width=64, heads=4, rope_base=base))
+        half = m.rope.half
+        want = base ** (-torch.arange(half, dtype=torch.float32) / half)
+        torch.testing.assert_close(m.rope.inv_freq, want)
+    with pytest.raises(ValueError, match="rope_base"):
+        TVAEConfig(rope_base=1.0)
