@@ -72,7 +72,7 @@ vvae:
   mlp_ratio: 4.0
   attention: full
   window: 8
-  latent_channels: 32
+  latent_channels: 64
   latent_support: store
   dec_base_channels: 8
   dec_max_channels: 64

@@ -479,11 +479,19 @@ def test_calibrated_thresholds_are_per_level_and_travel_with_the_model(
     assert all(torch.equal(a, b) for a, b in pairs)
     save_model(c, tmp_path)
     assert load_model(tmp_path).config.prune_thresholds == t
-    # a level's own threshold decides it: 0.999 at the fine level keeps just the top-1 child
+    # a level's own threshold decides it: at the fine level a child survives when its
+    # probability reaches that level's threshold, or when it is its parent's best child
     kw, _ = model_inputs(_batch(store), FINE)
     strict = m.with_thresholds((0.5,) * m.steps + (0.999,)).eval()
+    loose = m.with_thresholds((0.5,) * m.steps + (0.5,)).eval()
     with torch.no_grad():
         fine = strict(**kw).decoded.levels[-1]
-    assert bool((fine.keep.view(-1, 8).sum(1) == 1).all())
+        fine_loose = loose(**kw).decoded.levels[-1]
+    probs = torch.sigmoid(fine.logits).view(-1, 8)
+    best = torch.zeros_like(probs, dtype=torch.bool)
+    best[torch.arange(probs.shape[0]), probs.argmax(1)] = True
+    assert torch.equal(fine.keep.view(-1, 8), (probs >= 0.999) | best)
+    assert torch.equal(fine.coords, fine_loose.coords)  # same parents: coarser levels at 0.5
+    assert int(fine_loose.keep.sum()) > int(fine.keep.sum())
     with pytest.raises(ValueError, match="prune_thresholds"):
         VVAE(VVAEConfig(**TINY, prune_thresholds=(0.5,)), FINE, LATENT)
