@@ -97,3 +97,15 @@ def test_subdivide_children_coords() -> None:
     # parent-major: child row 8*i + slot has coords 2*parent + offset(slot), slot x-major
     assert y.coords[1].tolist() == [0, 2, 0, 5] and y.coords[4].tolist() == [0, 3, 0, 4]
     assert subdivide(x).cache is y.cache  # one cache for every tensor on the children
+
+
+def test_find_keys_positions_and_hits() -> None:
+    from lato2.sparse.tensor import find_keys
+
+    keys = torch.tensor([2, 5, 9])
+    pos, hit = find_keys(keys, torch.tensor([[5, 3], [9, 12]]))
+    assert torch.equal(hit, torch.tensor([[True, False], [True, False]]))
+    assert torch.equal(pos[hit], torch.tensor([1, 2]))
+    assert bool((pos >= 0).all()) and bool((pos < 3).all())  # clamped: safe to gather with
+    pos, hit = find_keys(keys[:0], torch.tensor([1, 2]))
+    assert not bool(hit.any()) and pos.shape == (2,)

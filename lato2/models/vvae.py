@@ -35,7 +35,7 @@ from lato2.models.vvae_blocks import (
 from lato2.models.vvae_targets import VertexTargets
 from lato2.sparse import SparseSubdivide, SparseTensor
 from lato2.sparse.pool import scatter_onto
-from lato2.sparse.tensor import voxel_keys
+from lato2.sparse.tensor import find_keys, voxel_keys
 
 # Initial posterior log-variance. With the default 0 the sampled latent starts as unit noise
 # over a near-zero mean and the decoder sees no signal for the first hundreds of steps; a
@@ -239,9 +239,8 @@ class VVAE(nn.Module):
         keys, order = torch.sort(voxel_keys(support, self.latent_res))
         if keys.numel() > 1 and bool((keys[1:] == keys[:-1]).any()):
             raise ValueError("latent support has duplicate voxels")
-        q = voxel_keys(x.coords, self.latent_res)
-        pos = torch.searchsorted(keys, q).clamp_(max=max(keys.numel() - 1, 0))
-        if keys.numel() == 0 or not bool((keys[pos] == q).all()):
+        pos, hit = find_keys(keys, voxel_keys(x.coords, self.latent_res))
+        if keys.numel() == 0 or not bool(hit.all()):
             raise ValueError("points fall in latent voxels outside the support (coarse_coords)")
         feats = self.no_points.expand(keys.numel(), -1).index_put((pos,), x.feats)
         coords = support[order].to(x.coords.dtype)
@@ -281,7 +280,7 @@ class VVAE(nn.Module):
         read-out instead of learning one per sub-cell from a few samples a step."""
         assert self.vertex_pool is not None and self.sketch_scale is not None
         s = 2 ** (k + 1)
-        idx = sub_cell_index(coords[:, 1:] % s, s, s)
+        idx = sub_cell_index(coords[:, 1:], s, s)
         read = self.vertex_pool.level_codes(k).index_select(0, idx) * z.index_select(0, ancestor)
         return self.sketch_scale[k] * read.sum(1)
 

@@ -24,7 +24,6 @@ from lato2.sparse import (
     scatter_pool,
 )
 from lato2.sparse.pool import segment_reduce
-from lato2.sparse.tensor import decode_keys, voxel_keys
 
 VDF_REACH = 2.0  # VDF vertex positions are clipped at this many half-voxels of the pool grid
 
@@ -173,15 +172,12 @@ class VertexPool(nn.Module):
         real[:, 2] = ~torch.isin(mode.long(), torch.tensor(PSEUDO_THIRD_MODES, device=mode.device))
         v, b = verts[real], batch[:, None].expand(-1, 3)[real]
         cells = voxelize_tensor(v, fine)
-        coords = torch.cat([b[:, None].long(), cells], dim=1)
-        keys, inv = torch.unique(voxel_keys(coords, fine), sorted=True, return_inverse=True)
-        off = segment_reduce(
-            to_offset_tensor(v, cells, fine).to(points.dtype), inv, keys.numel(), "mean"
-        )
-        cell = decode_keys(keys, fine)
-        feats = self._code(cell[:, 1:]) + self.offset(off)
-        parent = torch.cat([cell[:, :1], cell[:, 1:] // self.scale], dim=1)
-        return scatter_pool(parent[:, 0], parent[:, 1:], feats, res, batch_size, "sum")[0]
+        # the distinct fine cells with their vertices' mean sub-voxel offset
+        off = to_offset_tensor(v, cells, fine).to(points.dtype)
+        cell, _ = scatter_pool(b, cells, off, fine, batch_size, "mean")
+        feats = self._code(cell.coords[:, 1:]) + self.offset(cell.feats)
+        parent = cell.coords[:, 1:] // self.scale
+        return scatter_pool(cell.coords[:, 0], parent, feats, res, batch_size, "sum")[0]
 
 
 def sub_cell_index(cells: Tensor, s: int, scale: int) -> Tensor:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from lato2.sparse.tensor import voxel_keys
+from lato2.sparse.tensor import find_keys, voxel_keys
 
 
 class VertexTargets:
@@ -47,11 +47,10 @@ class VertexTargets:
 
     def _find(self, coords: Tensor, res: int) -> tuple[Tensor, Tensor]:
         keys, rows = self._sorted(res)
-        q = voxel_keys(coords, res)
+        pos, hit = find_keys(keys, voxel_keys(coords, res))
         if keys.numel() == 0:
-            return torch.zeros_like(q, dtype=torch.bool), torch.zeros_like(q)
-        pos = torch.searchsorted(keys, q).clamp_(max=keys.numel() - 1)
-        return keys[pos] == q, rows[pos]
+            return hit, pos  # nothing found; no rows to gather from
+        return hit, rows[pos]
 
     def labels(self, coords: Tensor, res: int) -> Tensor:
         """Bool [N]: does voxel ``coords`` [N,4] (batch,x,y,z at ``res``) hold a vertex?"""

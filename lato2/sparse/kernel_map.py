@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import torch
 from torch import Tensor
 
-from lato2.sparse.tensor import SparseTensor, decode_keys, voxel_keys
+from lato2.sparse.tensor import SparseTensor, decode_keys, find_keys, voxel_keys
 
 
 def kernel_offsets(kernel_size: int, device: torch.device | None = None) -> Tensor:
@@ -60,8 +60,7 @@ def _build_subm(x: SparseTensor, kernel_size: int) -> SubmKernelMap:
         nbr = torch.empty(0, len(delta), dtype=torch.int64, device=x.coords.device)
         empty = nbr.new_empty(0)
         return SubmKernelMap(nbr, tuple((empty, empty) for _ in range(len(delta))))
-    pos = torch.searchsorted(sorted_keys, query).clamp_(max=n - 1)
-    hit = sorted_keys[pos] == query
+    pos, hit = find_keys(sorted_keys, query)
     nbr = torch.where(hit, perm[pos], torch.full_like(pos, n))
     k_idx, out_rows = torch.nonzero(hit.T, as_tuple=True)  # grouped by offset, rows ascending
     counts = torch.bincount(k_idx, minlength=len(delta)).tolist()

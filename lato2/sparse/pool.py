@@ -8,7 +8,7 @@ import torch
 from torch import Tensor
 
 from lato2.sparse.kernel_map import down_map
-from lato2.sparse.tensor import SparseTensor, decode_keys, voxel_keys
+from lato2.sparse.tensor import SparseTensor, decode_keys, find_keys, voxel_keys
 
 Reduce = Literal["mean", "max", "sum"]
 _TORCH_REDUCE = {"mean": "mean", "max": "amax", "sum": "sum"}
@@ -68,10 +68,6 @@ def scatter_onto(x: SparseTensor, v: SparseTensor) -> Tensor:
     if x.res != v.res:
         raise ValueError(f"scatter_onto needs one res, got {x.res} and {v.res}")
     keys, order = torch.sort(voxel_keys(x.coords, x.res))
-    q = voxel_keys(v.coords, v.res)
+    pos, hit = find_keys(keys, voxel_keys(v.coords, v.res))
     out = v.feats.new_zeros(x.num_voxels, v.num_channels)
-    if keys.numel() == 0 or q.numel() == 0:
-        return out
-    pos = torch.searchsorted(keys, q).clamp_(max=keys.numel() - 1)
-    hit = keys[pos] == q
     return out.index_add(0, order[pos[hit]], v.feats[hit])

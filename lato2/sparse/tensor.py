@@ -32,6 +32,15 @@ def voxel_keys(coords: Tensor, res: int, margin: int = 0) -> Tensor:
     return ((c[:, 0] * r + c[:, 1] + margin) * r + c[:, 2] + margin) * r + c[:, 3] + margin
 
 
+def find_keys(sorted_keys: Tensor, query: Tensor) -> tuple[Tensor, Tensor]:
+    """Position in ``sorted_keys`` (ascending, unique) of each ``query`` key, and whether it
+    is there. Positions are clamped into range, so they are meaningful only where found."""
+    if sorted_keys.numel() == 0:
+        return torch.zeros_like(query), torch.zeros_like(query, dtype=torch.bool)
+    pos = torch.searchsorted(sorted_keys, query).clamp_(max=sorted_keys.numel() - 1)
+    return pos, sorted_keys[pos] == query
+
+
 def decode_keys(keys: Tensor, res: int) -> Tensor:
     """Inverse of ``voxel_keys`` with margin 0: int64 coords ``[N,4]``."""
     z = keys % res
