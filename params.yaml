@@ -72,7 +72,7 @@ vvae:
   mlp_ratio: 4.0
   attention: full
   window: 8
-  latent_channels: 64
+  latent_channels: 128
   latent_support: store
   dec_base_channels: 8
   dec_max_channels: 64
@@ -128,13 +128,20 @@ tvae:
   enc_depth: 3
   dec_depth: 1
   mlp_ratio: 4.0
-  latent_dim: 16
+  latent_dim: 32
   rope: true
   rope_base: 10000.0
   edge_hidden: 128
   edge_depth: 1
   edge_rank: 0
   edge_coord_scale: 0.0
+  offset_sketch: true
+  sketch_features: 64
+  sketch_sigma: 4.0
+  sketch_k: 4
+  sketch_radius: 3.0
+  sketch_solve_k: 64
+  sketch_ridge: 0.05
   deterministic: false
   dense_mask_max_n: 4096
   knn_k: 16
@@ -163,7 +170,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 3600
+    max_steps: 3000
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

@@ -52,5 +52,6 @@ tvae:
   latent_dim: 16
   edge_hidden: 256
   pair_mode: all  # the paper's decoding (the CPU default scores kNN candidates)
+  offset_sketch: false  # ours, not the paper's: the paper's encoder learns the code
   train:
     lr: 1.0e-4

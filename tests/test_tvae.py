@@ -121,8 +121,11 @@ def test_fourier_frequencies_are_octaves_of_pi_and_quantisation_follows_grid() -
 
 
 # ---------------------------------------------------------------------------- encoder
-def test_edges_enter_the_encoder_only_through_the_mask(monkeypatch: pytest.MonkeyPatch) -> None:
-    model = model_with_latent()
+@pytest.mark.parametrize("sketch", [False, True])
+def test_edges_enter_the_encoder_only_through_the_mask(
+    monkeypatch: pytest.MonkeyPatch, sketch: bool
+) -> None:
+    model = model_with_latent(offset_sketch=sketch)
     v, e = grid_mesh()
     mu = model.encode(batch_of(v, e))[0]
     # the same graph written differently (order, orientation, duplicates): same bits
@@ -153,8 +156,11 @@ def test_decoder_never_sees_the_edges() -> None:
     assert torch.equal(h1, h2)
 
 
-def test_permuting_vertices_permutes_latents_and_adjacency() -> None:
-    model = model_with_latent()
+@pytest.mark.parametrize("sketch", [False, True])
+def test_permuting_vertices_permutes_latents_and_adjacency(sketch: bool) -> None:
+    model = model_with_latent(offset_sketch=sketch)
+    if sketch:  # the randomised mu makes huge logits; keep every pair above the threshold
+        model.sketch.gain.data.fill_(0.01)
     v, e = grid_mesh()
     perm = np.random.default_rng(3).permutation(len(v))
     inv = np.argsort(perm)  # new index of each old vertex
@@ -162,8 +168,9 @@ def test_permuting_vertices_permutes_latents_and_adjacency() -> None:
     out_p = model(batch_of(v[perm], inv[e]), sample=False)
     torch.testing.assert_close(out_p.mu[0], out.mu[0][perm], atol=1e-5, rtol=1e-4)
     n = len(v)
-    full = decode_all_pairs(model.edge_head, out.h[0], threshold=1e-9)
-    full_p = decode_all_pairs(model.edge_head, out_p.h[0], threshold=1e-9)
+    f, f_p = (o.readout.mesh(0, n) if sketch else None for o in (out, out_p))
+    full = decode_all_pairs(model.edge_head, out.h[0], threshold=1e-9, extra=f)
+    full_p = decode_all_pairs(model.edge_head, out_p.h[0], threshold=1e-9, extra=f_p)
     assert full.num_scored == full_p.num_scored == n * (n - 1) // 2 == len(full.edges)
     adj = torch.zeros(n, n)
     adj[full.edges[:, 0], full.edges[:, 1]] = full.probs
@@ -483,3 +490,121 @@ def test_rope_base_sets_the_rotary_frequencies() -> None:
         torch.testing.assert_close(m.rope.inv_freq, want)
     with pytest.raises(ValueError, match="rope_base"):
         TVAEConfig(rope_base=1.0)
+
+
+# ---------------------------------------------------------------------------- offset sketch
+def _rank_auc(scores: torch.Tensor, labels: torch.Tensor) -> float:
+    """Rank AUC of positives over negatives (ties are not expected with float scores)."""
+    y = labels.bool()
+    rank = torch.empty_like(scores)
+    rank[torch.argsort(scores)] = torch.arange(len(scores), dtype=scores.dtype)
+    pos, neg = int(y.sum()), int((~y).sum())
+    return float((rank[y].sum() - pos * (pos - 1) / 2) / (pos * neg))
+
+
+def test_masked_sum_equals_dense_mask_product() -> None:
+    v, e = grid_mesh(5, 4)
+    b = batch_of(v, e)
+    adj = AdjacencyMask(b.edges, 1, len(v))
+    vals = torch.randn(1, len(v), 6)
+    dense = adj.rows(0, len(v))[:, 0].float()
+    for chunk in (3, 64):
+        torch.testing.assert_close(adj.masked_sum(vals, chunk), dense @ vals)
+
+
+def test_offset_sketch_pair_term_factorises_exactly() -> None:
+    """The factorised readout that every decoding path scores (per pair, and in all-pairs
+    blocks) equals the per-pair formula ``g env (<z_i, P phi(d_ij)> + <z_j, P phi(d_ji)>)``."""
+    torch.manual_seed(11)
+    model = TVAE(TVAEConfig(**TINY, offset_sketch=True)).eval()
+    v, e = grid_mesh(6, 5)
+    b = collate_meshes([(v, e), grid_mesh(3, 3)], 3, 2, torch.Generator().manual_seed(0))
+    out = model(b, sample=False)
+    frame = model.sketch_frame(b)
+    xq, scale = frame.x, frame.scale
+    ref = model.sketch.pair_term(out.z, frame, b.pairs)
+    assert ref.abs().max() > 0.1
+    torch.testing.assert_close(
+        out.logits - model.edge_head(out.h, b.pairs), ref, atol=1e-4, rtol=1e-4
+    )
+    n = len(v)
+    one = out.readout.mesh(0, b.num_vertices)
+    full = decode_all_pairs(model.edge_head, out.h[0, :n], threshold=1e-9, extra=one)
+    assert len(full.edges) == n * (n - 1) // 2
+    for chunk in (5, 10**6):
+        listed = decode_pairs(model.edge_head, out.h[0, :n], full.edges, 1e-9, chunk, extra=one)
+        torch.testing.assert_close(listed.probs, full.probs, atol=1e-6, rtol=1e-5)
+    mine = b.pairs[b.pairs[:, 0] == 0]
+    lo, hi = torch.minimum(mine[:, 1], mine[:, 2]), torch.maximum(mine[:, 1], mine[:, 2])
+    at = torch.searchsorted(full.edges[:, 0] * n + full.edges[:, 1], lo * n + hi)
+    torch.testing.assert_close(
+        full.probs[at], torch.sigmoid(out.logits[b.pairs[:, 0] == 0]), atol=1e-5, rtol=1e-4
+    )
+    # the envelope: a pair 4+ local spacings apart reads nothing once rho is half a spacing
+    far = torch.tensor([[0, 0, n - 1]])
+    local = frame.local[0, 0] * frame.local[0, n - 1]
+    assert float(((xq[0, 0] - xq[0, n - 1]).norm() / scale[0]) / local.sqrt()) > 4
+    assert model.sketch.pair_term(out.z, frame, far).abs().item() > 1e-3
+    model.sketch.log_radius.data.fill_(math.log(0.5))
+    assert model.sketch.pair_term(out.z, frame, far).abs().item() < 1e-9
+
+
+def test_offset_sketch_finds_a_real_meshes_edges_before_training() -> None:
+    """At init the latent is the sketch alone and its matched filter already ranks the true
+    edges of a real mesh above its hard (kNN) and random negatives."""
+    mesh = load_obj(ROOT / "data/raw/quaternius_animals_red_fox.obj")
+    v, e = normalise(mesh.vertices), mesh.edges()
+    torch.manual_seed(0)
+    model = TVAE(TVAEConfig(offset_sketch=True)).eval()
+    b = collate_meshes([(v, e)], 16, 8, torch.Generator().manual_seed(0))
+    out = model(b, sample=False)
+    frame = model.sketch_frame(b)
+    assert _rank_auc(model.sketch.pair_term(out.z, frame, b.pairs), b.labels) > 0.9
+    off = TVAE(TVAEConfig(offset_sketch=False)).eval()
+    assert off.sketch is None and off(b, sample=False).readout is None
+
+
+def test_deterministic_ablation_turns_the_sketch_off() -> None:
+    """``-S tvae.deterministic=true`` alone must give the Table 5 model: no latent, no sketch."""
+    v, e = grid_mesh()
+    model = TVAE(TVAEConfig(**TINY, deterministic=True, offset_sketch=True)).eval()
+    out = model(collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(0)))
+    assert model.sketch is None and out.z is None and out.readout is None
+    assert out.logits is not None
+
+
+def test_sketch_frame_neighbours_match_a_kd_tree_and_skip_padding() -> None:
+    from lato2.models.offset_sketch import sketch_frame
+    from lato2.topology.knn import knn_indices
+
+    big, small = grid_mesh(6, 5), grid_mesh(2, 2)  # 30 and 4 vertices
+    b = collate_meshes([big, small])
+    f = sketch_frame(b.coords, b.valid, 4, 8, chunk=7)
+    assert f.nbr.shape == (2, 30, 8)
+    d_ours = (b.coords[0, :, None] - b.coords[0][f.nbr[0]]).norm(dim=-1)
+    ref = knn_indices(big[0], 8)
+    d_ref = np.linalg.norm(big[0][:, None] - big[0][ref], axis=-1)
+    np.testing.assert_allclose(d_ours.numpy(), d_ref, atol=1e-6)  # same distances (ties)
+    # the 4-vertex mesh has only 3 others: the rest are flagged, and padding is never used
+    assert f.nbr_ok[0].all() and (f.nbr_ok[1, :4].sum(1) == 3).all()
+    assert (f.nbr[1, :4][f.nbr_ok[1, :4]] < 4).all()
+    # spacing: median over vertices of the mean distance to the 4 nearest
+    mean4 = np.sort(np.linalg.norm(big[0][:, None] - big[0][None], axis=-1), 1)[:, 1:5].mean(1)
+    assert float(f.scale[0]) == pytest.approx(np.median(mean4), rel=1e-5)
+    torch.testing.assert_close(f.local[0], torch.from_numpy(mean4 / np.median(mean4)).float())
+
+
+def test_least_squares_sketch_beats_the_plain_sum_at_init() -> None:
+    """Whitening by each vertex's candidate codes cuts the cross-talk (offset_sketch.py)."""
+    mesh = load_obj(ROOT / "data/raw/quaternius_animals_red_fox.obj")
+    v, e = normalise(mesh.vertices), mesh.edges()
+    b = collate_meshes([(v, e)], 16, 0, torch.Generator().manual_seed(0))
+    aucs = []
+    for k in (0, 64):
+        torch.manual_seed(0)
+        model = TVAE(TVAEConfig(offset_sketch=True, latent_dim=32, sketch_solve_k=k)).eval()
+        out = model(b, sample=False)
+        aucs.append(
+            _rank_auc(model.sketch.pair_term(out.z, model.sketch_frame(b), b.pairs), b.labels)
+        )
+    assert 1 - aucs[1] < 0.5 * (1 - aucs[0]), aucs  # measured: 0.9901 -> 0.9997

@@ -14,7 +14,7 @@ from lato2.config.train import TrainConfig
 _TVAE_TRAIN = TrainConfig(
     lr=2e-3,
     batch_size=2,
-    max_steps=3600,
+    max_steps=3000,
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
@@ -32,7 +32,9 @@ class TVAEConfig(Section):
     # unmasked decoder blocks; at CPU scale 1 beat 2 (each full block dilutes the latent)
     dec_depth: int = Field(1, ge=1)
     mlp_ratio: float = Field(4.0, gt=0)
-    latent_dim: int = Field(16, ge=1)  # per-vertex topology latent (paper 16)
+    # per-vertex topology latent (paper 16); 32 at CPU scale, where the offset sketch's
+    # cross-talk falls with it (lato2/models/offset_sketch.py)
+    latent_dim: int = Field(32, ge=1)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     # RoPE frequencies per axis are base^(-k/F), k < F = head_dim // 6 (in radians per bin)
     rope_base: float = Field(10000.0, gt=1)
@@ -43,6 +45,17 @@ class TVAEConfig(Section):
     edge_rank: int = Field(0, ge=0)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(0.0, ge=0)
+    # neighbour-offset sketch in the latent mean + its matched-filter pair term
+    # (lato2.models.offset_sketch; not in the paper). A deterministic T-VAE has no latent,
+    # so there it is off whatever this says.
+    offset_sketch: bool = True
+    sketch_features: int = Field(64, ge=1)  # random Fourier features F of an offset
+    sketch_sigma: float = Field(4.0, gt=0)  # their initial frequency scale, per vertex spacing
+    sketch_k: int = Field(4, ge=1)  # neighbours that define a mesh's vertex spacing
+    sketch_radius: float = Field(3.0, gt=0)  # initial envelope radius of the readout, in spacings
+    # least-squares sketch over each vertex's K nearest (0 = the plain sum), and its ridge
+    sketch_solve_k: int = Field(64, ge=0)
+    sketch_ridge: float = Field(0.05, gt=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
     # training candidates (lato2.topology.candidates)
@@ -97,5 +110,6 @@ class TVAEConfig(Section):
             edge_hidden=256,
             edge_coord_scale=0.0,  # the paper's head: decoder states only, MLP only
             edge_rank=0,
+            offset_sketch=False,
         )
         return cls(**{**sizes, **overrides})

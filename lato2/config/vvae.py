@@ -40,7 +40,7 @@ class VVAEConfig(Section):
     mlp_ratio: float = Field(4.0, gt=0)
     attention: Literal["full", "window"] = "full"
     window: int = Field(8, ge=1)  # window edge in latent voxels (attention="window")
-    latent_channels: int = Field(64, ge=1)  # paper: 32 (see params.yaml for the CPU choice)
+    latent_channels: int = Field(128, ge=1)  # paper: 32 (see params.yaml for the CPU choice)
     # latent voxels: "store" = the store's coarse_coords (cells holding a point or a vertex;
     # a vertex exactly on a cell face can sit in a cell no point reaches), "points" = only
     # the cells the sampled points reach

@@ -20,6 +20,18 @@ class AttnMask(ABC):
     @abstractmethod
     def rows(self, r0: int, r1: int) -> Tensor: ...
 
+    def masked_sum(self, values: Tensor, chunk: int = 4096) -> Tensor:
+        """``out[b,i] = sum_j mask[b,i,j] values[b,j]`` for ``values [B,N,C]``.
+
+        This is attention with constant, unnormalised scores. A bool mask counts a duplicated
+        edge once. Query rows go in blocks of ``chunk``, so memory stays bounded."""
+        n = values.shape[1]
+        parts = []
+        for r0 in range(0, n, chunk):
+            m = self.rows(r0, min(n, r0 + chunk))[:, 0].to(values.dtype)  # [B|1, R, N]
+            parts.append(m @ values)
+        return torch.cat(parts, 1)
+
 
 class KeyPaddingMask(AttnMask):
     """Every query may attend to every valid key (padding keys are hidden)."""

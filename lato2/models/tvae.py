@@ -5,6 +5,8 @@ full attention; the ground-truth edges enter *only* through that mask. Its outpu
 per-vertex diagonal Gaussian (see `INIT_LOGVAR`). Decoder: z projected plus its
 own vertex embedding, unmasked blocks, then the symmetric factorised edge head (eq. 5).
 ``deterministic=True`` is the Table 5 ablation: no encoder, edges from positions alone.
+``offset_sketch=True`` (not in the paper) adds `OffsetSketch`: the latent mean gains a sketch
+of each vertex's neighbour offsets and the edge logit its matched-filter readout.
 
 Batches are padded (`TopoBatch`); attention above ``dense_mask_max_n`` vertices runs in
 query chunks so memory stays bounded.
@@ -24,6 +26,7 @@ from lato2.models.io import register_model, unwrap
 from lato2.models.layers import Block, Rope3D, RopeAngles
 from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
 from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
+from lato2.models.offset_sketch import OffsetSketch, SketchFrame, SketchReadout, sketch_frame
 from lato2.models.topo_batch import TopoBatch, collate_meshes
 from lato2.models.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.topology.pairs import PairScores, decode_all_pairs, decode_knn
@@ -36,6 +39,7 @@ class TVAEOutput:
     logvar: Tensor | None
     z: Tensor | None  # the latent the decoder saw
     logits: Tensor | None  # [M] edge logits of batch.pairs (None without candidates)
+    readout: SketchReadout | None = None  # the offset sketch's pair term (flat rows b*N + i)
 
 
 @register_model
@@ -48,12 +52,19 @@ class TVAE(nn.Module):
         def blocks(n: int) -> nn.ModuleList:
             return nn.ModuleList(Block(c.width, c.heads, c.mlp_ratio) for _ in range(n))
 
+        self.sketch: OffsetSketch | None = None
         if not c.deterministic:
             self.enc_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
             self.encoder = blocks(c.enc_depth)
             self.enc_norm = nn.LayerNorm(c.width)
             self.to_latent = nn.Linear(c.width, 2 * c.latent_dim)
             _init_posterior_(self.to_latent, c.latent_dim)
+            if c.offset_sketch:
+                self.sketch = OffsetSketch(
+                    c.latent_dim, c.sketch_features, c.sketch_sigma, c.sketch_radius, c.sketch_ridge
+                )
+                with torch.no_grad():  # z starts as the sketch alone
+                    self.to_latent.weight[: c.latent_dim].zero_()
             self.from_latent = nn.Linear(c.latent_dim, c.width)
         self.dec_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
         self.decoder = blocks(c.dec_depth)
@@ -69,8 +80,11 @@ class TVAE(nn.Module):
         cs = self.rope.angles(ij) if self.rope is not None else None
         return ij, full, cs
 
-    def encode(self, batch: TopoBatch) -> tuple[Tensor, Tensor]:
-        """Posterior ``(mu, logvar)`` per vertex; even blocks see only ``A ∪ I``."""
+    def encode(
+        self, batch: TopoBatch, frame: tuple[Tensor, Tensor, Tensor] | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Posterior ``(mu, logvar)`` per vertex; even blocks see only ``A ∪ I``.
+        ``frame``: the batch's `sketch_frame`, when the caller already has it."""
         if self.config.deterministic:
             raise RuntimeError("a deterministic T-VAE has no encoder")
         ij, full, cs = self._context(batch)
@@ -79,7 +93,17 @@ class TVAE(nn.Module):
         for k, blk in enumerate(self.encoder):
             x = blk(x, adj if k % 2 == 0 else full, self.rope, cs, max_dense_n=n_max)
         mu, logvar = self.to_latent(self.enc_norm(x)).chunk(2, dim=-1)
+        if self.sketch is not None:
+            f = frame if frame is not None else self.sketch_frame(batch)
+            mu = mu + self.sketch.encode(f, adj, n_max).to(mu.dtype)
         return mu, logvar
+
+    def sketch_frame(self, batch: TopoBatch) -> SketchFrame:
+        """Spacings and neighbours of the binned cell centres (in [-0.5, 0.5]): both ends of
+        the offset sketch see the positions that the transformer sees."""
+        c = self.config
+        xq = 0.5 * dequantize(quantize(batch.coords, c.bins), c.bins)
+        return sketch_frame(xq, batch.valid, c.sketch_k, c.sketch_solve_k, c.dense_mask_max_n)
 
     def decode(self, z: Tensor | None, batch: TopoBatch) -> Tensor:
         """Edge-head inputs ``h [B,N,D]`` from latents (None in deterministic mode).
@@ -106,16 +130,25 @@ class TVAE(nn.Module):
     ) -> TVAEOutput:
         """Reparameterised z when ``sample`` (default: in training), the mean otherwise; edge
         logits of the batch's candidate pairs when it has them (so DDP sees the whole graph)."""
-        mu = logvar = z = None
+        mu = logvar = z = readout = None
+        frame = self.sketch_frame(batch) if self.sketch is not None else None
         if not self.config.deterministic:
-            mu, logvar = self.encode(batch)
+            mu, logvar = self.encode(batch, frame)
             z = mu
             if self.training if sample is None else sample:
                 eps = torch.randn(mu.shape, generator=generator, device=mu.device, dtype=mu.dtype)
                 z = mu + (0.5 * logvar.clamp(-30.0, 20.0)).exp() * eps
         h = self.decode(z, batch)
-        logits = self.edge_head(h, batch.pairs) if batch.pairs is not None else None
-        return TVAEOutput(h, mu, logvar, z, logits)
+        if self.sketch is not None and z is not None and frame is not None:
+            readout = self.sketch.readout(z, frame)
+        logits = None
+        if batch.pairs is not None:
+            logits = self.edge_head(h, batch.pairs)
+            if readout is not None:
+                n = batch.num_vertices
+                b, i, j = batch.pairs.unbind(1)
+                logits = logits + readout.pairs(b * n + i, b * n + j)
+        return TVAEOutput(h, mu, logvar, z, logits, readout)
 
     def loss(self, batch: TopoBatch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
         return tvae_loss(self(batch, generator=generator), batch, self.config)
@@ -145,10 +178,13 @@ class TVAE(nn.Module):
         e = np.asarray(edges.cpu() if isinstance(edges, Tensor) else edges)
         device = next(self.parameters()).device
         batch = collate_meshes([(v, e)]).to(device)
-        h = self(batch, sample=False).h[0]
+        out = self(batch, sample=False)
+        h, f = out.h[0], (None if out.readout is None else out.readout.mesh(0, len(v)))
         if c.pair_mode == "knn":
-            return decode_knn(self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e)
-        return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size)
+            return decode_knn(
+                self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e, extra=f
+            )
+        return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size, extra=f)
 
 
 # Initial posterior log-variance. The release zero-initialises the latent projection, so z

@@ -9,6 +9,7 @@ the edge MLP width) are in memory at once. ``decode_knn`` scores only kNN candid
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -35,6 +36,14 @@ def _single(h: Tensor) -> Tensor:
     return h
 
 
+class PairTerm(Protocol):
+    """An extra additive logit term of one mesh's vertex pairs (the T-VAE's `SketchReadout`)."""
+
+    def pairs(self, a: Tensor, b: Tensor) -> Tensor: ...  # [M] for vertex indices a, b
+
+    def block(self, r0: int, r1: int, c0: int, c1: int) -> Tensor: ...  # [R,C]
+
+
 def _check(threshold: float, chunk_size: int) -> None:
     if not 0.0 < threshold < 1.0:
         raise ValueError(f"threshold must be in (0, 1), got {threshold}")
@@ -44,9 +53,15 @@ def _check(threshold: float, chunk_size: int) -> None:
 
 @torch.no_grad()
 def decode_all_pairs(
-    head: EdgeHead, h: Tensor, threshold: float = 0.5, chunk_size: int = 65536
+    head: EdgeHead,
+    h: Tensor,
+    threshold: float = 0.5,
+    chunk_size: int = 65536,
+    extra: PairTerm | None = None,
 ) -> PairScores:
-    """Every pair i<j of one mesh, row block by row block (each block <= chunk_size pairs)."""
+    """Every pair i<j of one mesh, row block by row block (each block <= chunk_size pairs).
+
+    ``extra``: a term added to every logit (`PairTerm`)."""
     _check(threshold, chunk_size)
     h = _single(h)
     n = h.shape[0]
@@ -57,6 +72,8 @@ def decode_all_pairs(
         cols = n - r0 - 1  # columns r0+1 .. n-1
         r1 = min(n - 1, r0 + max(1, chunk_size // cols))
         logit = head.grid_logits(p[r0:r1], q[r0:r1], p[r0 + 1 :], q[r0 + 1 :])  # [R, cols]
+        if extra is not None:
+            logit += extra.block(r0, r1, r0 + 1, n)
         i = torch.arange(r0, r1, device=h.device)[:, None]
         j = torch.arange(r0 + 1, n, device=h.device)[None]
         prob = torch.sigmoid(logit)
@@ -70,7 +87,12 @@ def decode_all_pairs(
 
 @torch.no_grad()
 def decode_pairs(
-    head: EdgeHead, h: Tensor, pairs: Tensor, threshold: float = 0.5, chunk_size: int = 65536
+    head: EdgeHead,
+    h: Tensor,
+    pairs: Tensor,
+    threshold: float = 0.5,
+    chunk_size: int = 65536,
+    extra: PairTerm | None = None,
 ) -> PairScores:
     """Score an explicit candidate list ``pairs [M,2]`` (i<j) of one mesh, in chunks."""
     _check(threshold, chunk_size)
@@ -86,7 +108,10 @@ def decode_pairs(
     found_e, found_p = [], []
     for s in range(0, len(pairs), chunk_size):
         c = pairs[s : s + chunk_size].to(h.device)
-        prob = torch.sigmoid(head.pair_logits(p, q, c[:, 0], c[:, 1]))
+        logit = head.pair_logits(p, q, c[:, 0], c[:, 1])
+        if extra is not None:
+            logit = logit + extra.pairs(c[:, 0], c[:, 1])
+        prob = torch.sigmoid(logit)
         keep = prob >= threshold
         found_e.append(c[keep])
         found_p.append(prob[keep])
@@ -121,11 +146,12 @@ def decode_knn(
     threshold: float = 0.5,
     chunk_size: int = 65536,
     true_edges: np.ndarray | Tensor | None = None,
+    extra: PairTerm | None = None,
 ) -> PairScores:
     """Score only kNN candidate pairs; with ``true_edges``, also report their recall."""
     pts = _numpy(coords)
     cand = knn_pairs(pts, k)
-    out = decode_pairs(head, h, torch.from_numpy(cand), threshold, chunk_size)
+    out = decode_pairs(head, h, torch.from_numpy(cand), threshold, chunk_size, extra)
     if true_edges is None:
         return out
     return PairScores(out.edges, out.probs, out.num_scored, edge_recall(cand, true_edges, len(pts)))
