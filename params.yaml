@@ -170,7 +170,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 3000
+    max_steps: 2400
     checkpoint_every: 300
     log_every: 10
     eval_every: 0
