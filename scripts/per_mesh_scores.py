@@ -50,7 +50,9 @@ def main() -> None:
     for r in sorted(res, key=lambda r: r.scores[key]):
         print(f"{r.id[:40]:40s} {size[r.id]:6d} " + " ".join(f"{r.scores[c]:16.3f}" for c in cols))
     means = {c: float(np.mean([r.scores[c] for r in res])) for c in cols}
-    print(f"{'mean of ' + str(len(res)):40s} {'':6s} " + " ".join(f"{means[c]:16.3f}" for c in cols))
+    print(
+        f"{'mean of ' + str(len(res)):40s} {'':6s} " + " ".join(f"{means[c]:16.3f}" for c in cols)
+    )
 
 
 if __name__ == "__main__":
