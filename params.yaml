@@ -128,7 +128,7 @@ tvae:
   enc_depth: 3
   dec_depth: 1
   mlp_ratio: 4.0
-  latent_dim: 32
+  latent_dim: 48
   rope: true
   rope_base: 10000.0
   edge_hidden: 128

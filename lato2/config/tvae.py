@@ -32,9 +32,10 @@ class TVAEConfig(Section):
     # unmasked decoder blocks; at CPU scale 1 beat 2 (each full block dilutes the latent)
     dec_depth: int = Field(1, ge=1)
     mlp_ratio: float = Field(4.0, gt=0)
-    # per-vertex topology latent (paper 16); 32 at CPU scale, where the offset sketch's
-    # cross-talk falls with it (lato2/models/offset_sketch.py)
-    latent_dim: int = Field(32, ge=1)
+    # per-vertex topology latent (paper 16); 48 at CPU scale, where the offset sketch's
+    # cross-talk falls with it (lato2/models/offset_sketch.py; unseen real meshes' edge F1
+    # 0.933 at 32, 0.962 at 48)
+    latent_dim: int = Field(48, ge=1)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     # RoPE frequencies per axis are base^(-k/F), k < F = head_dim // 6 (in radians per bin)
     rope_base: float = Field(10000.0, gt=1)
