@@ -142,18 +142,17 @@ class OffsetSketch(nn.Module):
         """
         b, n, _ = a.shape
         out = []
-        a = a.detach()  # the preconditioner is not trained through (it halves the step time)
         for r0 in range(0, n, chunk):
             nb, ok = f.nbr[:, r0 : r0 + chunk], f.nbr_ok[:, r0 : r0 + chunk]
-            rows = torch.gather(a, 1, nb.reshape(b, -1, 1).expand(-1, -1, a.shape[-1]))
+            # the preconditioner is not trained through (that halves the step time)
             with torch.no_grad():
+                rows = torch.gather(a, 1, nb.reshape(b, -1, 1).expand(-1, -1, a.shape[-1]))
                 atoms = self._codes(rows.reshape(*nb.shape, -1) - a[:, r0 : r0 + chunk, None])
                 if not bool(ok.all()):  # a mesh with fewer than K+1 vertices
                     atoms = atoms * ok[..., None]  # [B,R,K,L]
                 gram = atoms.transpose(-1, -2) @ atoms
-            dim = gram.shape[-1]
-            lam = self.ridge * gram.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-6)
-            gram = gram + lam[..., None, None] * torch.eye(dim, device=a.device)
+                lam = self.ridge * gram.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-6)
+                gram += lam[..., None, None] * torch.eye(gram.shape[-1], device=a.device)
             out.append(torch.linalg.solve(gram, sketch[:, r0 : r0 + chunk, :, None])[..., 0])
         return torch.cat(out, 1)
 

@@ -80,9 +80,7 @@ class TVAE(nn.Module):
         cs = self.rope.angles(ij) if self.rope is not None else None
         return ij, full, cs
 
-    def encode(
-        self, batch: TopoBatch, frame: tuple[Tensor, Tensor, Tensor] | None = None
-    ) -> tuple[Tensor, Tensor]:
+    def encode(self, batch: TopoBatch, frame: SketchFrame | None = None) -> tuple[Tensor, Tensor]:
         """Posterior ``(mu, logvar)`` per vertex; even blocks see only ``A ∪ I``.
         ``frame``: the batch's `sketch_frame`, when the caller already has it."""
         if self.config.deterministic:
