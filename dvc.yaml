@@ -6,9 +6,11 @@ stages:
     cmd: lato2 ingest --src data/raw --out build/ingest --params params.yaml
     deps:
       - data/raw
+      - lato2/__init__.py
+      - lato2/config
       - lato2/mesh
       - lato2/utils
-      - lato2/config/ingest.py
+      - pipeline/common.py
       - pipeline/ingest.py
     params:
       - ingest
@@ -21,10 +23,12 @@ stages:
   synth:
     cmd: lato2 synth --out build/synth --params params.yaml
     deps:
-      - lato2/synth
+      - lato2/__init__.py
+      - lato2/config
       - lato2/mesh
+      - lato2/synth
       - lato2/utils
-      - lato2/config/synth.py
+      - pipeline/common.py
       - pipeline/synth.py
     params:
       - seed
@@ -43,14 +47,13 @@ stages:
       - build/ingest/manifest.csv
       - build/synth/meshes
       - build/synth/manifest.csv
+      - lato2/__init__.py
+      - lato2/config
       - lato2/data
-      - lato2/mesh/polymesh.py
-      - lato2/mesh/obj.py
       - lato2/grid.py
+      - lato2/mesh
       - lato2/utils
-      - lato2/config/sample.py
-      - lato2/config/grid.py
-      - lato2/config/split.py
+      - pipeline/common.py
       - pipeline/sample.py
     params:
       - seed
@@ -69,17 +72,18 @@ stages:
     deps:
       - build/samples/shards
       - build/samples/index.json
-      - lato2/models
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
       - lato2/sparse
-      - lato2/vvae
       - lato2/train
       - lato2/utils
-      - lato2/grid.py
-      - lato2/metrics
-      - lato2/data
-      - lato2/config/vvae.py
-      - lato2/config/data.py
-      - lato2/config/train.py
+      - lato2/vvae
+      - pipeline/common.py
       - pipeline/vvae.py
     params:
       - seed
@@ -104,17 +108,18 @@ stages:
     deps:
       - build/samples/shards
       - build/samples/index.json
-      - lato2/models
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
       - lato2/topology
       - lato2/train
+      - lato2/tvae
       - lato2/utils
-      - lato2/grid.py
-      - lato2/metrics
-      - lato2/data
-      - lato2/config/tvae.py
-      - lato2/config/topo.py
-      - lato2/config/data.py
-      - lato2/config/train.py
+      - pipeline/common.py
       - pipeline/tvae.py
     params:
       - seed

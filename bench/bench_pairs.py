@@ -18,8 +18,8 @@ from collections.abc import Callable
 import torch
 
 from lato2.config.tvae import TVAEConfig
-from lato2.models.edge_head import EdgeHead
-from lato2.topology.pairs import decode_all_pairs, decode_pairs
+from lato2.tvae.edge_head import EdgeHead
+from lato2.tvae.pairs import decode_all_pairs, decode_pairs
 
 
 @torch.no_grad()

@@ -18,9 +18,9 @@ import torch
 from lato2.config import load_params
 from lato2.data import open_store
 from lato2.data.dataset import collate
-from lato2.models.vvae import VVAE
-from lato2.models.vvae_loss import vvae_loss
 from lato2.vvae.batch import model_inputs, subsample_points, train_dataset
+from lato2.vvae.loss import vvae_loss
+from lato2.vvae.model import VVAE
 
 
 def matmul_gflops(n: int = 1024, reps: int = 5) -> float:

@@ -26,6 +26,12 @@ def params_or_exit(path: Path) -> Params:
 
 
 StoreOpt = Annotated[Path, typer.Option("--store", help="sample store directory")]
+CheckpointOpt = Annotated[
+    Path, typer.Option("--checkpoint", help="model directory (model.json + .safetensors)")
+]
+SplitOpt = Annotated[
+    str | None, typer.Option("--split", help="train, val or test (default: all meshes)")
+]
 
 
 T = TypeVar("T")

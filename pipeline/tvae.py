@@ -1,4 +1,4 @@
-"""`lato2 train-tvae` and `lato2 eval-tvae` (logic in lato2.topology.tvae_stage)."""
+"""`lato2 train-tvae` and `lato2 eval-tvae` (logic in lato2.tvae.stage)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,17 @@ from typing import Annotated
 
 import typer
 
-from lato2.models.io import ModelIOError
-from lato2.topology.tvae_stage import eval_tvae, train_tvae
-from pipeline.common import STAGE_ERRORS, ParamsOpt, StoreOpt, params_or_exit, run_stage
+from lato2.nn.io import ModelIOError
+from lato2.tvae.stage import eval_tvae, train_tvae
+from pipeline.common import (
+    STAGE_ERRORS,
+    CheckpointOpt,
+    ParamsOpt,
+    SplitOpt,
+    StoreOpt,
+    params_or_exit,
+    run_stage,
+)
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -32,12 +40,10 @@ def train(
 
 
 def evaluate(
-    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="dir with model.json")],
+    checkpoint: CheckpointOpt,
     store: StoreOpt,
     out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
-    split: Annotated[
-        str | None, typer.Option("--split", help="train, val or test (default: all meshes)")
-    ] = None,
+    split: SplitOpt = None,
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
     """Reconstruct every mesh of STORE from its true vertices; mean scores to OUT.

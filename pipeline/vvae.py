@@ -7,9 +7,17 @@ from typing import Annotated
 
 import typer
 
-from lato2.models.io import ModelIOError
-from lato2.vvae import eval_vvae, train_vvae
-from pipeline.common import STAGE_ERRORS, ParamsOpt, StoreOpt, params_or_exit, run_stage
+from lato2.nn.io import ModelIOError
+from lato2.vvae.stage import eval_vvae, train_vvae
+from pipeline.common import (
+    STAGE_ERRORS,
+    CheckpointOpt,
+    ParamsOpt,
+    SplitOpt,
+    StoreOpt,
+    params_or_exit,
+    run_stage,
+)
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -32,13 +40,16 @@ def train(
 
 
 def evaluate(
-    checkpoint: Annotated[Path, typer.Option("--checkpoint", help="dir with model.json")],
+    checkpoint: CheckpointOpt,
     store: StoreOpt,
     out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    split: SplitOpt = None,
+    params: ParamsOpt = Path("params.yaml"),
 ) -> None:
-    """Encode and decode every mesh of STORE; mean vertex scores to OUT."""
+    """Encode and decode every mesh of STORE (or of one split); mean vertex scores to OUT."""
+    p = params_or_exit(params)
     errors = (*STAGE_ERRORS, ModelIOError)
-    metrics = run_stage("eval-vvae", lambda: eval_vvae(checkpoint, store, out), errors)
+    metrics = run_stage("eval-vvae", lambda: eval_vvae(checkpoint, store, out, p, split), errors)
     _echo("eval-vvae", metrics, out)
 
 

@@ -51,6 +51,8 @@ tvae:
   dec_depth: 6
   latent_dim: 16
   edge_hidden: 256
+  edge_coord_scale: 0.0  # the paper's head: decoder states only, MLP only
+  edge_rank: 0
   pair_mode: all  # the paper's decoding (the CPU default scores kNN candidates)
   offset_sketch: false  # ours, not the paper's: the paper's encoder learns the code
   train:

@@ -14,9 +14,9 @@ import json
 from lato2.config import load_params
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.store import open_store
-from lato2.models.io import load_model
-from lato2.topology import tvae_eval
-from lato2.topology.tvae_stage import load_tvae
+from lato2.nn.io import load_model
+from lato2.tvae import evaluate as tvae_eval
+from lato2.tvae.stage import load_tvae
 from lato2.utils.threads import torch_threads
 from lato2.vvae import evaluate as vvae_eval
 

@@ -17,7 +17,7 @@ import torch
 
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import open_store
-from lato2.models.io import load_model
+from lato2.nn.io import load_model
 from lato2.vvae.batch import EVAL_KEYS, model_inputs
 
 

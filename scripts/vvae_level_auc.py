@@ -21,11 +21,11 @@ import yaml
 from lato2.config import parse_params
 from lato2.data.dataset import MeshDataset, collate
 from lato2.data.store import open_store
-from lato2.models.losses import asymmetric_focal_loss
-from lato2.models.vvae import VVAE, Posterior
+from lato2.nn.losses import asymmetric_focal_loss
 from lato2.sparse import SparseTensor
 from lato2.sparse.tensor import voxel_keys
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs, subsample_points
+from lato2.vvae.model import VVAE, Posterior
 
 
 def auc(logits: torch.Tensor, labels: torch.Tensor) -> float:

@@ -101,8 +101,8 @@ def test_paper_profile_gives_the_papers_parameter_counts() -> None:
     """Built from profiles/paper.yaml itself: V-VAE ~320M, T-VAE ~180M (within 20%)."""
     import torch
 
-    from lato2.models.tvae import TVAE
-    from lato2.models.vvae import VVAE
+    from lato2.tvae.model import TVAE
+    from lato2.vvae.model import VVAE
 
     _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
     with torch.device("meta"):
@@ -111,3 +111,16 @@ def test_paper_profile_gives_the_papers_parameter_counts() -> None:
     for model, paper in ((vvae, 320e6), (tvae, 180e6)):
         n = sum(q.numel() for q in model.parameters() if q.requires_grad)
         assert abs(n - paper) <= 0.2 * paper, (type(model).__name__, n)
+
+
+def test_paper_profile_and_the_config_paper_sizes_agree() -> None:
+    """`VVAEConfig.paper()` / `TVAEConfig.paper()` and profiles/paper.yaml give one model."""
+    from lato2.config import tvae, vvae
+
+    profile = yaml.safe_load((ROOT / "profiles" / "paper.yaml").read_text())
+    for section, sizes in (("vvae", vvae.PAPER_SIZES), ("tvae", tvae.PAPER_SIZES)):
+        assert {k: v for k, v in profile[section].items() if k != "train"} == sizes, section
+    _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
+    for section, sizes in (("vvae", vvae.PAPER_SIZES), ("tvae", tvae.PAPER_SIZES)):
+        merged = getattr(p, section)  # nothing of the CPU scale leaks through the overlay
+        assert {k: getattr(merged, k) for k in sizes} == sizes, section

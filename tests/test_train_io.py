@@ -9,7 +9,7 @@ import torch
 from pydantic import BaseModel
 from torch import nn
 
-from lato2.models.io import (
+from lato2.nn.io import (
     ModelIOError,
     build_model,
     load_model,
@@ -116,7 +116,7 @@ def test_stale_optional_config_is_an_error_naming_the_key(tmp_path):
     """A checkpoint saved by an older code version (an option since removed) must fail with
     the key, not reach the model as a raw dict."""
     from lato2.config.vvae import VVAEConfig
-    from lato2.models.vvae import VVAE
+    from lato2.vvae.model import VVAE
 
     save_model(VVAE(VVAEConfig(width=16, heads=2), 16, 8), tmp_path)
     doc = json.loads((tmp_path / "model.json").read_text())

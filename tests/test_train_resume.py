@@ -9,7 +9,7 @@ import torch
 from safetensors.torch import load_file
 
 from lato2.config.train import TrainConfig
-from lato2.models.io import load_model
+from lato2.nn.io import load_model
 from lato2.train import ResumeMismatchError, fit
 from lato2.train.toy import ToyDataset, ToyMLP, toy_loss
 

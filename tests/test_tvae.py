@@ -14,17 +14,18 @@ from lato2.config.tvae import TVAEConfig
 from lato2.grid import voxelize
 from lato2.mesh.obj import load_obj
 from lato2.metrics.threshold import best_threshold, f1_curve
-from lato2.models import tvae as tvae_module
-from lato2.models.io import load_model, save_model
-from lato2.models.layers import Block, FourierEmbed, Rope3D, attend
-from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
-from lato2.models.masks import AdjacencyMask
-from lato2.models.topo_batch import TopoBatch, collate_meshes
-from lato2.models.tvae import TVAE, loss_fn
-from lato2.models.vertex_embed import dequantize, quantize
+from lato2.nn.io import load_model, save_model
+from lato2.nn.layers import Block, FourierEmbed, Rope3D, attend
+from lato2.nn.losses import asymmetric_focal_loss, gaussian_kl
+from lato2.nn.masks import AdjacencyMask
+from lato2.nn.vertex_embed import dequantize, quantize
 from lato2.topology import recover_faces
-from lato2.topology.candidates import sample_candidates
-from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
+from lato2.tvae import model as tvae_module
+from lato2.tvae.batch import TopoBatch, collate_meshes
+from lato2.tvae.candidates import sample_candidates
+from lato2.tvae.loss import loss_fn, model_loss
+from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
 
 ROOT = Path(__file__).resolve().parents[1]
 FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
@@ -328,7 +329,7 @@ def test_loss_is_deterministic_and_trains_every_parameter() -> None:
         torch.manual_seed(9)
         model = TVAE(TVAEConfig(**TINY)).train()
         batch = collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(1))
-        out = model.loss(batch, generator=torch.Generator().manual_seed(2))
+        out = model_loss(model, batch, generator=torch.Generator().manual_seed(2))
         out["loss"].backward()
         losses.append(out["loss"])
     assert torch.equal(losses[0], losses[1])
@@ -337,9 +338,9 @@ def test_loss_is_deterministic_and_trains_every_parameter() -> None:
     torch.manual_seed(3)
     loss, metrics = loss_fn(model.eval(), batch)
     assert set(metrics) == {"asl", "kl"} and loss.item() > 0
-    assert loss.item() == pytest.approx(model.loss(batch)["loss"].item(), rel=1e-6)
+    assert loss.item() == pytest.approx(model_loss(model, batch)["loss"].item(), rel=1e-6)
     with pytest.raises(ValueError, match="candidate pairs"):
-        model.loss(batch_of(v, e))
+        model_loss(model, batch_of(v, e))
 
 
 def test_focal_knobs_reach_the_loss() -> None:
@@ -354,10 +355,10 @@ def test_focal_knobs_reach_the_loss() -> None:
         logits, batch.labels, reduction="sum"
     )
     expected = bce / batch.labels.sum()
-    assert float(model.loss(batch)["loss"]) == pytest.approx(float(expected), rel=1e-5)
+    assert float(model_loss(model, batch)["loss"]) == pytest.approx(float(expected), rel=1e-5)
     focal = TVAE(TVAEConfig(**TINY, kl_weight=0.0)).eval()
     focal.load_state_dict(model.state_dict())
-    assert float(focal.loss(batch)["loss"]) < float(expected)  # the focal terms discount
+    assert float(model_loss(focal, batch)["loss"]) < float(expected)  # the focal terms discount
 
 
 def test_deterministic_ablation_has_no_encoder_and_ignores_edges() -> None:
@@ -370,7 +371,7 @@ def test_deterministic_ablation_has_no_encoder_and_ignores_edges() -> None:
     out = model(batch_of(v, e))
     assert out.mu is None and torch.equal(out.h, model(batch_of(v, e[:3])).h)
     batch = collate_meshes([(v, e)], 3, 2, torch.Generator().manual_seed(1))
-    assert float(model.loss(batch)["kl"]) == 0.0
+    assert float(model_loss(model, batch)["kl"]) == 0.0
     with pytest.raises(RuntimeError, match="no encoder"):
         model.encode(batch)
 
@@ -448,7 +449,7 @@ def test_overfits_a_real_quad_mesh_to_edge_f1_one() -> None:
         for step in range(1, 401):
             model.train()
             batch = collate_meshes([(v, e)], cfg.knn_k, 32, gen)
-            loss = model.loss(batch)["loss"]
+            loss = model_loss(model, batch)["loss"]
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -470,7 +471,7 @@ def test_overfits_a_real_quad_mesh_to_edge_f1_one() -> None:
 
 def test_fresh_posterior_is_near_deterministic() -> None:
     """z must carry signal from step 0 (see INIT_LOGVAR), else the decoder learns to ignore it."""
-    from lato2.models.tvae import INIT_LOGVAR
+    from lato2.tvae.model import INIT_LOGVAR
 
     torch.manual_seed(0)
     m = TVAE(TVAEConfig(width=32, heads=2, enc_depth=2, dec_depth=1, fourier_width=12))
@@ -574,8 +575,8 @@ def test_deterministic_ablation_turns_the_sketch_off() -> None:
 
 
 def test_sketch_frame_neighbours_match_a_kd_tree_and_skip_padding() -> None:
-    from lato2.models.offset_sketch import sketch_frame
-    from lato2.topology.knn import knn_indices
+    from lato2.tvae.knn import knn_indices
+    from lato2.tvae.offset_sketch import sketch_frame
 
     big, small = grid_mesh(6, 5), grid_mesh(2, 2)  # 30 and 4 vertices
     b = collate_meshes([big, small])

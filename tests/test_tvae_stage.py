@@ -27,13 +27,13 @@ from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.threshold import GRID
-from lato2.models.tvae import TVAE
-from lato2.topology import tvae_stage
-from lato2.topology.pairs import PairScores
-from lato2.topology.tvae_calibrate import calibrate_threshold
-from lato2.topology.tvae_eval import METRIC_KEYS, NO_SURFACE, score_mesh
-from lato2.topology.tvae_plot import edge_classes
-from lato2.topology.tvae_stage import TopoDataset, load_tvae, train_tvae
+from lato2.tvae import stage as tvae_stage
+from lato2.tvae.calibrate import calibrate_threshold
+from lato2.tvae.evaluate import METRIC_KEYS, NO_SURFACE, score_mesh
+from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import PairScores
+from lato2.tvae.plot import edge_classes
+from lato2.tvae.stage import TopoDataset, load_tvae, train_tvae
 from pipeline.cli import app
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 

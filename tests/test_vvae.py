@@ -18,13 +18,13 @@ from lato2.data.dataset import as_tensors, collate
 from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
-from lato2.models.io import load_model
-from lato2.models.vvae import VVAE, decoded_vertices
-from lato2.models.vvae_loss import vvae_loss
-from lato2.topology.tvae_stage import torch_threads
-from lato2.vvae import METRIC_KEYS, eval_vvae, train_vvae
+from lato2.nn.io import load_model
+from lato2.tvae.stage import torch_threads
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs, subsample_points
-from lato2.vvae.evaluate import score_mesh
+from lato2.vvae.evaluate import METRIC_KEYS, score_mesh
+from lato2.vvae.loss import vvae_loss
+from lato2.vvae.model import VVAE, decoded_vertices
+from lato2.vvae.stage import eval_vvae, train_vvae
 from pipeline.cli import app
 
 SHARED = Path("/work/shared/meshes")
@@ -269,7 +269,7 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     assert train_vvae(store, out, _params(num_threads=threads + 1, train_points=500)) == metrics
     assert (out / "val_vertices.png").read_bytes() == png
     unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))
-    res = eval_vvae(out, unseen, tmp_path / "eval.json")
+    res = eval_vvae(out, unseen, tmp_path / "eval.json", _params())
     assert res["num_meshes"] == 2
     assert json.loads((tmp_path / "eval.json").read_text()) == res
     cli = ["eval-vvae", "--checkpoint", str(out), "--store", str(unseen), "--out"]
@@ -292,7 +292,7 @@ def test_use_synthetic_false_without_real_meshes_is_an_error(store: Path, tmp_pa
 
 def test_latent_skip_reads_each_voxels_own_latent_token(store: Path, monkeypatch) -> None:
     """Every decoder voxel's skip input is the latent token of the cell that contains it."""
-    from lato2.models import vvae_blocks
+    from lato2.vvae import blocks as vvae_blocks
 
     seen = []
     orig = vvae_blocks.LatentSkip.forward
@@ -342,7 +342,7 @@ def test_skip_source_picks_the_tokens_before_or_after_the_transformer(
 ) -> None:
     """With ``skip_source: latent`` the skip's tokens do not depend on the decoder's
     transformer weights; with ``context`` they do."""
-    from lato2.models import vvae_blocks
+    from lato2.vvae import blocks as vvae_blocks
 
     seen: list[torch.Tensor] = []
     orig = vvae_blocks.LatentSkip.forward
@@ -374,7 +374,7 @@ def test_latent_skip_off_builds_without_it(store: Path) -> None:
 
 def test_vdf_features_give_raw_vertices_in_half_voxels() -> None:
     from lato2.grid import to_offset_tensor, voxelize_tensor
-    from lato2.models.vvae_blocks import VDF_REACH, vdf_features
+    from lato2.vvae.blocks import VDF_REACH, vdf_features
 
     g = torch.Generator().manual_seed(0)
     res = 16
@@ -392,7 +392,7 @@ def test_vertex_pool_sketches_the_vdf_vertices_sub_cells(store: Path) -> None:
     """With one-hot codes the pooled sum is each latent cell's sub-cell occupancy by the
     VDF's vertices: all of them mesh vertices (no edge-point pseudo-vertex), most of the
     mesh's vertex cells, and a latent cell's count of such cells."""
-    from lato2.models.vvae_blocks import VertexPool
+    from lato2.vvae.blocks import VertexPool
 
     b = _batch(store, n=2)
     kw, t = model_inputs(b, FINE)
@@ -453,7 +453,7 @@ def test_vertex_pool_needs_the_point_modes(store: Path) -> None:
 
 def test_fresh_transformer_and_position_code_are_identity(store: Path) -> None:
     """Residual branches start at zero, so a fresh encoder transformer passes content on."""
-    from lato2.models.vvae_blocks import PosEmbed, transformer
+    from lato2.vvae.blocks import PosEmbed, transformer
 
     kw, _ = model_inputs(_batch(store), FINE)
     x = _model().encode(**kw).mu
@@ -466,7 +466,7 @@ def test_calibrated_thresholds_are_per_level_and_travel_with_the_model(
     store: Path, tmp_path: Path
 ) -> None:
     from lato2.metrics.threshold import GRID
-    from lato2.models.io import save_model
+    from lato2.nn.io import save_model
     from lato2.vvae.calibrate import calibrate_thresholds
 
     m = _model()

@@ -33,7 +33,7 @@ class TVAEConfig(Section):
     dec_depth: int = Field(1, ge=1)
     mlp_ratio: float = Field(4.0, gt=0)
     # per-vertex topology latent (paper 16); 48 at CPU scale, where the offset sketch's
-    # cross-talk falls with it (lato2/models/offset_sketch.py; unseen real meshes' edge F1
+    # cross-talk falls with it (lato2/tvae/offset_sketch.py; unseen real meshes' edge F1
     # 0.933 at 32, 0.962 at 48)
     latent_dim: int = Field(48, ge=1)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
@@ -47,7 +47,7 @@ class TVAEConfig(Section):
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(0.0, ge=0)
     # neighbour-offset sketch in the latent mean + its matched-filter pair term
-    # (lato2.models.offset_sketch; not in the paper). A deterministic T-VAE has no latent,
+    # (lato2.tvae.offset_sketch; not in the paper). A deterministic T-VAE has no latent,
     # so there it is off whatever this says.
     offset_sketch: bool = True
     sketch_features: int = Field(64, ge=1)  # random Fourier features F of an offset
@@ -59,7 +59,7 @@ class TVAEConfig(Section):
     sketch_ridge: float = Field(0.05, gt=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
-    # training candidates (lato2.topology.candidates)
+    # training candidates (lato2.tvae.candidates)
     knn_k: int = Field(16, ge=0)  # hard negatives: nearest non-adjacent vertices per vertex
     num_random_negatives: int = Field(8, ge=0)  # easy negatives: uniform pairs *per vertex*
     kl_weight: float = Field(1e-4, ge=0)
@@ -68,7 +68,7 @@ class TVAEConfig(Section):
     focal_gamma_neg: float = Field(4.0, ge=0)
     focal_gamma_pos: float = Field(1.0, ge=0)
     focal_clip: float = Field(0.05, ge=0, lt=1)
-    # inference (lato2.topology.pairs)
+    # inference (lato2.tvae.pairs)
     threshold: float = Field(0.5, gt=0, lt=1)  # keep pairs with probability >= threshold
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
     # kNN candidates (the CPU default: far pairs are barely trained on), or all pairs i<j
@@ -76,7 +76,7 @@ class TVAEConfig(Section):
     # K of the kNN candidate mode; 64 reaches 98.6% of the true edges of our real meshes
     infer_knn_k: int = Field(64, ge=1)
     calibrate_meshes: int = Field(16, ge=0)  # train meshes that pick `threshold`; 0 = keep it
-    # stage (lato2.topology.tvae_stage)
+    # stage (lato2.tvae.stage)
     max_vertices: int = Field(1024, ge=2)  # bigger meshes are skipped in training, not in eval
     recover_max_degree: float = Field(8.0, gt=0)  # denser predicted graphs get no faces
     plot_meshes: int = Field(4, ge=0)  # val meshes drawn in the wireframe PNG
@@ -97,20 +97,23 @@ class TVAEConfig(Section):
     def paper(cls, **overrides: object) -> TVAEConfig:
         """Paper scale: 1024 bins, Fourier width 768, d_z = 16, 8 encoder layers.
 
-        Width, heads and decoder depth are not in the paper; these values give ~177M
-        parameters against the paper's 180M (checked by tests/test_tvae.py).
-        """
-        sizes: dict[str, object] = dict(
-            bins=1024,
-            fourier_width=768,
-            width=1024,
-            heads=16,
-            enc_depth=8,
-            dec_depth=6,
-            latent_dim=16,
-            edge_hidden=256,
-            edge_coord_scale=0.0,  # the paper's head: decoder states only, MLP only
-            edge_rank=0,
-            offset_sketch=False,
-        )
-        return cls(**{**sizes, **overrides})
+        Width, heads and decoder depth are not in the paper; these values give ~178.5M
+        parameters against the paper's 180M (tests/test_config.py), and
+        profiles/paper.yaml carries the same values (tests/test_config.py checks both)."""
+        return cls(**{**PAPER_SIZES, **overrides})
+
+
+PAPER_SIZES: dict[str, object] = dict(
+    bins=1024,
+    fourier_width=768,
+    width=1024,
+    heads=16,
+    enc_depth=8,
+    dec_depth=6,
+    latent_dim=16,
+    edge_hidden=256,
+    edge_coord_scale=0.0,  # the paper's head: decoder states only, MLP only
+    edge_rank=0,
+    pair_mode="all",  # the paper's decoding (the CPU default scores kNN candidates)
+    offset_sketch=False,  # ours, not the paper's: the paper's encoder learns the code
+)

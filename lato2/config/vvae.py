@@ -71,10 +71,10 @@ class VVAEConfig(Section):
     vdf_downsample: bool = False
     # add to the latent mean a sketch of the VDF's own vertices (p + d, raw VDF only): per
     # latent cell the sum of a learned code per fine sub-cell holding one
-    # (lato2.models.vvae_blocks.VertexPool). Ours, not the paper's; the paper profile is off
+    # (lato2.vvae.blocks.VertexPool). Ours, not the paper's; the paper profile is off
     vertex_pool: bool = True
     # read those codes back in the decoder as a matched filter added to each level's prune
-    # logits (needs vertex_pool; lato2.models.vvae.VVAE._sketch_logits)
+    # logits (needs vertex_pool; lato2.vvae.model.VVAE._sketch_logits)
     sketch_readout: bool = True
     # the pool's code of a fine cell: one code per fine sub-cell (false), or the sum of one
     # code per decoder level of the sub-cell holding it there (true; VertexPool docstring)
@@ -132,7 +132,8 @@ class VVAEConfig(Section):
         """Paper scale (1024^3 -> 64^3, width 512, 8 heads, 32 latent channels).
 
         Depths and per-level channels are not in the paper; these values give about the
-        paper's 320M trainable parameters (checked by tests/test_vvae_paper.py)."""
+        paper's 320M trainable parameters (tests/test_config.py), and profiles/paper.yaml
+        carries the same values (tests/test_config.py checks both)."""
         sizes: dict[str, object] = dict(PAPER_SIZES)
         sizes.update(overrides)
         return cls(**sizes)

@@ -74,6 +74,14 @@ class SampleStore(Sequence[dict[str, Any]]):
             [i for i, e in enumerate(self._entries) if e["split"] == split], dtype=np.int64
         )
 
+    def split_indices(self, split: str | None) -> list[int]:
+        """`indices` as a list, and an error when the split is empty: every stage that reports
+        metrics on a split must have meshes to report on."""
+        idx = self.indices(split).tolist()
+        if not idx:
+            raise ValueError(f"{self.path} has no meshes in split {split or 'all'!r}")
+        return idx
+
     def _shard(self, k: int) -> _Shard:
         if os.getpid() != self._pid:  # forked: zarr handles from the parent are not reusable
             self._shards, self._pid = {}, os.getpid()

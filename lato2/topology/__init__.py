@@ -1,5 +1,7 @@
-"""Topology: T-VAE training pairs and decoding (``candidates``, ``pairs``, ``knn``) and face
-recovery, edges -> consistently wound polygon faces (``recover_faces``)."""
+"""Face recovery: an edge set -> consistently wound polygon faces (``recover_faces``).
+
+This package imports no model code; the T-VAE's pair decoding lives in `lato2.tvae`.
+"""
 
 from lato2.topology.faces import recover_faces, recover_mesh, write_recovered
 

@@ -19,7 +19,7 @@ import torch
 from safetensors.torch import load_file, load_model, save_file, save_model
 from torch import nn
 
-from lato2.models.io import unwrap
+from lato2.nn.io import unwrap
 from lato2.train.ema import EMA
 from lato2.utils.atomic import atomic_path, recover, write_json
 

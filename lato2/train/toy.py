@@ -15,7 +15,7 @@ from torch import nn
 from torch.utils.data import Dataset
 
 from lato2.config.train import TrainConfig
-from lato2.models.io import register_model
+from lato2.nn.io import register_model
 from lato2.utils.seeding import rng_for
 
 

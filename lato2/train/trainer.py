@@ -29,7 +29,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from lato2.config.train import TrainConfig
-from lato2.models.io import ModelIOError, class_key, model_config, save_model, unwrap
+from lato2.nn.io import ModelIOError, class_key, model_config, save_model, unwrap
 from lato2.train import distributed as D
 from lato2.train.checkpoint import load_checkpoint, read_state, save_checkpoint
 from lato2.train.ema import EMA

@@ -1,6 +1,8 @@
-"""The `train-vvae` and `eval-vvae` stages (the model itself is `lato2.models.vvae`)."""
+"""The V-VAE family: points + VDF -> sparse latent -> vertices.
 
-from lato2.vvae.evaluate import METRIC_KEYS, evaluate_meshes
-from lato2.vvae.stage import eval_vvae, train_vvae
-
-__all__ = ["METRIC_KEYS", "eval_vvae", "evaluate_meshes", "train_vvae"]
+``model`` (the network), ``blocks`` (its encoder/decoder parts), ``targets`` (per-level
+occupancy and offset targets), ``loss``, ``batch`` (store items -> model inputs), ``calibrate``
+(per-level prune thresholds), ``evaluate``, ``plot`` and ``stage`` (the `train-vvae` /
+`eval-vvae` logic). Import the module you need; this file imports nothing, so that a family
+above this one (the V-Flow) can load the model without the stage's dependencies.
+"""

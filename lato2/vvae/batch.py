@@ -11,7 +11,7 @@ from torch.utils.data import Dataset, Subset
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.dataset import MeshDataset
 from lato2.data.store import SampleStore
-from lato2.models.vvae_targets import VertexTargets
+from lato2.vvae.targets import VertexTargets
 
 TRAIN_KEYS = (
     "points",

@@ -15,9 +15,10 @@ import torch
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics import vertex_metrics
-from lato2.models.vvae import VVAE, decoded_vertices
+from lato2.metrics.scores import mean_scores as mean_of
 from lato2.train import to_device
 from lato2.vvae.batch import EVAL_KEYS, check_grid, model_inputs
+from lato2.vvae.model import VVAE, decoded_vertices
 
 METRIC_KEYS: tuple[str, ...] = (
     "vertex_precision",
@@ -75,7 +76,4 @@ def evaluate_meshes(
 
 def mean_scores(results: Sequence[MeshResult]) -> dict[str, float]:
     """Mean of every metric key plus ``num_meshes``; an empty set is an error."""
-    if not results:
-        raise ValueError("no meshes to evaluate")
-    means = {k: float(np.mean([r.scores[k] for r in results])) for k in METRIC_KEYS}
-    return {**means, "num_meshes": len(results)}
+    return mean_of([r.scores for r in results], METRIC_KEYS)

@@ -17,11 +17,9 @@ from torch import nn
 
 from lato2.config import Params
 from lato2.data.dataset import collate
-from lato2.data.store import SampleStore, open_store
+from lato2.data.store import open_store
 from lato2.metrics.threshold import spread
-from lato2.models.io import load_model, save_model
-from lato2.models.vvae import VVAE
-from lato2.models.vvae_loss import vvae_loss
+from lato2.nn.io import load_checked, save_model
 from lato2.train import fit
 from lato2.train.rng import seed_all
 from lato2.utils.atomic import write_bytes, write_json
@@ -29,18 +27,13 @@ from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
 from lato2.vvae.calibrate import calibrate_thresholds
 from lato2.vvae.evaluate import evaluate_meshes, mean_scores
+from lato2.vvae.loss import vvae_loss
+from lato2.vvae.model import VVAE
 from lato2.vvae.plot import reconstruction_png
 
 METRICS_FILE = "metrics.json"
 PLOT_FILE = "val_vertices.png"
 log = logging.getLogger(__name__)
-
-
-def _val_indices(store: SampleStore) -> list[int]:
-    idx = store.indices("val").tolist()
-    if not idx:
-        raise ValueError(f"{store.path} has no val meshes to report metrics on")
-    return idx
 
 
 def train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
@@ -53,7 +46,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     store, out, cfg = open_store(store_path), Path(out), params.vvae
     fine, latent = params.grid.fine_res, params.grid.latent_res
     check_grid(store, fine, latent, cfg.vertex_pool)
-    val = _val_indices(store)
+    val = store.split_indices("val")
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     model = VVAE(cfg, fine, latent)
 
@@ -95,17 +88,19 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     return metrics
 
 
-def eval_vvae(checkpoint: str | Path, store_path: str | Path, out: str | Path) -> dict[str, Any]:
-    """Encode + decode every mesh of any store; write the mean scores to ``out`` (JSON).
-
-    ``checkpoint`` is a directory holding ``model.json`` + ``model.safetensors`` (or the
-    path of either file)."""
-    ckpt = Path(checkpoint)
-    directory, name = (ckpt, "model") if ckpt.is_dir() else (ckpt.parent, ckpt.stem)
-    model = load_model(directory, name)
-    if not isinstance(model, VVAE):
-        raise ValueError(f"{ckpt} holds a {type(model).__name__}, not a VVAE")
+def eval_vvae(
+    checkpoint: str | Path,
+    store_path: str | Path,
+    out: str | Path,
+    params: Params,
+    split: str | None = None,
+) -> dict[str, Any]:
+    """Encode + decode every mesh of any store (or of one split); the mean scores go to
+    ``out`` (JSON). ``checkpoint``: a directory with ``model.json`` + ``model.safetensors``, or
+    either file. ``params`` gives the torch threads; the model's own config sets decoding."""
+    model = load_checked(checkpoint, VVAE)
     store = open_store(store_path)
-    metrics = mean_scores(evaluate_meshes(model, store, list(range(len(store)))))
+    with torch_threads(params.vvae.num_threads):
+        metrics = mean_scores(evaluate_meshes(model, store, store.split_indices(split)))
     write_json(out, metrics)
     return metrics

@@ -21,15 +21,15 @@ import torch
 from torch import Tensor, nn
 
 from lato2.config.tvae import TVAEConfig
-from lato2.models.edge_head import EdgeHead
-from lato2.models.io import register_model, unwrap
-from lato2.models.layers import Block, Rope3D, RopeAngles
-from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
-from lato2.models.masks import AdjacencyMask, AttnMask, KeyPaddingMask
-from lato2.models.offset_sketch import OffsetSketch, SketchFrame, SketchReadout, sketch_frame
-from lato2.models.topo_batch import TopoBatch, collate_meshes
-from lato2.models.vertex_embed import VertexEmbed, dequantize, quantize
-from lato2.topology.pairs import PairScores, decode_all_pairs, decode_knn
+from lato2.nn.io import register_model, with_args
+from lato2.nn.layers import Block, Rope3D, RopeAngles
+from lato2.nn.masks import AdjacencyMask, AttnMask, KeyPaddingMask
+from lato2.nn.posterior import INIT_LOGVAR
+from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
+from lato2.tvae.batch import TopoBatch, collate_meshes
+from lato2.tvae.edge_head import EdgeHead
+from lato2.tvae.offset_sketch import OffsetSketch, SketchFrame, SketchReadout, sketch_frame
+from lato2.tvae.pairs import PairScores, decode_all_pairs, decode_knn
 
 
 @dataclass(frozen=True)
@@ -148,9 +148,6 @@ class TVAE(nn.Module):
                 logits = logits + readout.pairs(b * n + i, b * n + j)
         return TVAEOutput(h, mu, logvar, z, logits, readout)
 
-    def loss(self, batch: TopoBatch, generator: torch.Generator | None = None) -> dict[str, Tensor]:
-        return tvae_loss(self(batch, generator=generator), batch, self.config)
-
     # ------------------------------------------------------------------ inference
     INFERENCE_KNOBS = frozenset({"threshold", "pair_mode", "infer_knn_k", "chunk_size"})
 
@@ -163,9 +160,7 @@ class TVAE(nn.Module):
         if bad:
             raise ValueError(f"not inference knobs (they change the weights): {sorted(bad)}")
         cfg = TVAEConfig.model_validate({**self.config.model_dump(), **updates})
-        new = TVAE(cfg).to(next(self.parameters()).device)
-        new.load_state_dict(self.state_dict())
-        return new.train(self.training)
+        return with_args(self, config=cfg)
 
     @torch.no_grad()
     def reconstruct(self, vertices: np.ndarray | Tensor, edges: np.ndarray | Tensor) -> PairScores:
@@ -185,13 +180,6 @@ class TVAE(nn.Module):
         return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size, extra=f)
 
 
-# Initial posterior log-variance. The release zero-initialises the latent projection, so z
-# starts as unit noise around mu = 0; the decoder then learns to ignore z and a 1e-4 KL never
-# pulls it back (zeroing the latent barely moved the edge AUC). Starting near-deterministic
-# (std e^-3) measured val edge F1 0.604 against 0.508 at the default 1200 steps.
-INIT_LOGVAR = -6.0
-
-
 def _init_posterior_(layer: nn.Linear, latent_dim: int) -> None:
     """Small random mu weights, zero logvar weights with bias `INIT_LOGVAR`."""
     with torch.no_grad():
@@ -199,33 +187,3 @@ def _init_posterior_(layer: nn.Linear, latent_dim: int) -> None:
         layer.weight[latent_dim:].zero_()
         layer.bias[:latent_dim].zero_()
         layer.bias[latent_dim:].fill_(INIT_LOGVAR)
-
-
-def tvae_loss(out: TVAEOutput, batch: TopoBatch, config: TVAEConfig) -> dict[str, Tensor]:
-    """``asl + kl_weight * kl`` over the candidate pairs (paper eq. 6), the negative term of
-    the ASL scaled by ``neg_weight``; KL is the mean over real (non-padding) vertices of the
-    per-vertex KL summed over latent channels."""
-    if out.logits is None or batch.labels is None:
-        raise ValueError("the T-VAE loss needs candidate pairs: collate with a generator")
-    asl = asymmetric_focal_loss(
-        out.logits,
-        batch.labels,
-        config.focal_gamma_neg,
-        config.focal_gamma_pos,
-        config.focal_clip,
-        neg_weight=config.neg_weight,
-    )
-    kl = out.h.new_zeros(())
-    if out.mu is not None and out.logvar is not None:
-        kl = gaussian_kl(out.mu, out.logvar)[batch.valid].mean()
-    return {"loss": asl + config.kl_weight * kl, "asl": asl.detach(), "kl": kl.detach()}
-
-
-def loss_fn(net: nn.Module, batch: TopoBatch) -> tuple[Tensor, dict[str, float]]:
-    """The `lato2.train` interface; ``net`` may be DDP-wrapped (forward goes through it)."""
-    model = unwrap(net)
-    if not isinstance(model, TVAE):
-        raise TypeError(f"expected a TVAE, got {type(model).__name__}")
-    batch = batch.to(next(model.parameters()).device)
-    parts = tvae_loss(net(batch), batch, model.config)
-    return parts["loss"], {"asl": float(parts["asl"]), "kl": float(parts["kl"])}

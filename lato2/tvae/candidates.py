@@ -15,7 +15,7 @@ import torch
 from torch import Tensor
 
 from lato2.topology.edges import canonical_edges
-from lato2.topology.knn import keys_to_pairs, knn_indices, pair_keys
+from lato2.tvae.knn import keys_to_pairs, knn_indices, pair_keys
 
 
 @dataclass(frozen=True)

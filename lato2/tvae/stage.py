@@ -4,7 +4,7 @@
 when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss curves),
 ``metrics.json`` (val split, `METRIC_KEYS` + ``num_meshes``) and ``val_wireframes.png``.
 With ``calibrate_meshes`` the saved model's threshold is the one that maximises edge F1 on
-that many *train* meshes (`lato2.topology.tvae_calibrate`), chosen before val is scored.
+that many *train* meshes (`lato2.tvae.calibrate`), chosen before val is scored.
 
 Training candidates (positives, kNN hard negatives, random pairs) are drawn inside the loss
 from the global torch RNG, which the trainer seeds, checkpoints and restores: a resumed run
@@ -27,15 +27,15 @@ from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.config.tvae import TVAEConfig
 from lato2.data.store import SampleStore, open_store
 from lato2.metrics.threshold import spread
-from lato2.models.io import load_model, save_model
-from lato2.models.topo_batch import collate_meshes
-from lato2.models.tvae import TVAE
-from lato2.models.tvae import loss_fn as tvae_loss_fn
-from lato2.topology.tvae_calibrate import calibrate_threshold
-from lato2.topology.tvae_eval import evaluate_meshes, mean_scores
-from lato2.topology.tvae_plot import wireframe_png
+from lato2.nn.io import load_checked, save_model
 from lato2.train import LossFn, fit
 from lato2.train.rng import seed_all
+from lato2.tvae.batch import collate_meshes
+from lato2.tvae.calibrate import calibrate_threshold
+from lato2.tvae.evaluate import evaluate_meshes, mean_scores
+from lato2.tvae.loss import loss_fn as tvae_loss_fn
+from lato2.tvae.model import TVAE
+from lato2.tvae.plot import wireframe_png
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 
@@ -97,13 +97,6 @@ def make_loss_fn(cfg: TVAEConfig) -> LossFn:
     return loss_fn
 
 
-def _val_indices(store: SampleStore) -> list[int]:
-    idx = store.indices("val").tolist()
-    if not idx:
-        raise ValueError(f"{store.path} has no val meshes to report metrics on")
-    return idx
-
-
 def plot_indices(store: SampleStore, indices: list[int], count: int) -> list[int]:
     """The first ``count`` of ``indices``, real (non-synthetic) meshes first."""
     real = [i for i in indices if not store.ids[i].startswith(SYNTHETIC_ID_PREFIX)]
@@ -118,7 +111,7 @@ def train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict[
 
 def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict[str, Any]:
     store, out, cfg = open_store(store_path), Path(out), params.tvae
-    val = _val_indices(store)
+    val = store.split_indices("val")
     data = TopoDataset(store, cfg.max_vertices, params.data.use_synthetic)
     if data.skipped:
         log.warning(
@@ -165,20 +158,12 @@ def evaluate_tvae(
 ) -> dict[str, Any]:
     """Mean scores of ``model`` on every mesh of ``store`` (or of one split)."""
     s = store if isinstance(store, SampleStore) else open_store(store)
-    idx = s.indices(split).tolist()
-    if not idx:
-        raise ValueError(f"{s.path} has no meshes in split {split!r}")
-    return mean_scores(evaluate_meshes(model, s, idx, params))
+    return mean_scores(evaluate_meshes(model, s, s.split_indices(split), params))
 
 
 def load_tvae(checkpoint: str | Path) -> TVAE:
     """A T-VAE from a directory with ``model.json`` + ``model.safetensors`` (or either file)."""
-    ckpt = Path(checkpoint)
-    directory, name = (ckpt, "model") if ckpt.is_dir() else (ckpt.parent, ckpt.stem)
-    model = load_model(directory, name)
-    if not isinstance(model, TVAE):
-        raise ValueError(f"{ckpt} holds a {type(model).__name__}, not a TVAE")
-    return model
+    return load_checked(checkpoint, TVAE)
 
 
 def eval_tvae(

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from lato2.models.masks import AttnMask
+from lato2.nn.masks import AttnMask
 
 
 @dataclass(frozen=True)

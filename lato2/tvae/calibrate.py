@@ -14,8 +14,8 @@ import torch
 
 from lato2.data.store import SampleStore
 from lato2.metrics.threshold import best_threshold, f1_curve
-from lato2.models.tvae import TVAE
-from lato2.topology.knn import pair_keys
+from lato2.tvae.knn import pair_keys
+from lato2.tvae.model import TVAE
 
 _FLOOR = 0.02  # pairs below this are never kept, so they need not be stored
 

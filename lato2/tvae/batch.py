@@ -14,8 +14,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lato2.topology.candidates import sample_candidates
 from lato2.topology.edges import canonical_edges
+from lato2.tvae.candidates import sample_candidates
 
 
 @dataclass(frozen=True)

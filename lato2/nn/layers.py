@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lato2.models.masks import AttnMask
+from lato2.nn.masks import AttnMask
 
 RopeAngles = tuple[Tensor, Tensor]  # cos, sin from `Rope3D.angles`
 

@@ -15,9 +15,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from lato2.models.edge_head import EdgeHead
 from lato2.topology.edges import canonical_edges
-from lato2.topology.knn import knn_pairs, pair_keys
+from lato2.tvae.edge_head import EdgeHead
+from lato2.tvae.knn import knn_pairs, pair_keys
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,7 @@
 """Attention masks that can be built one block of query rows at a time.
 
 A dense ``[B,1,N,N]`` bool mask costs N^2 bytes per mesh (4 GiB at N=64K). These objects hand
-out only the rows a query chunk needs, so `lato2.models.layers.attend` keeps memory bounded
+out only the rows a query chunk needs, so `lato2.nn.layers.attend` keeps memory bounded
 for large N. Convention: True = may attend (the `torch.nn.functional.scaled_dot_product_attention`
 bool convention).
 """

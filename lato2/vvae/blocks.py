@@ -14,7 +14,7 @@ from torch import Tensor, nn
 
 from lato2.data.vdf import PSEUDO_THIRD_MODES
 from lato2.grid import to_offset_tensor, voxelize_tensor
-from lato2.models.layers import MLP, FourierEmbed
+from lato2.nn.layers import MLP, FourierEmbed
 from lato2.sparse import (
     SparseCrossAttention,
     SparseDownConv3d,

@@ -28,8 +28,9 @@ from lato2.data.store import SampleStore
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics import polygon_prf, set_prf, surface_metrics
 from lato2.metrics.sampling import triangle_frames
-from lato2.models.tvae import TVAE
+from lato2.metrics.scores import mean_scores as mean_of
 from lato2.topology.faces import recover_faces
+from lato2.tvae.model import TVAE
 
 METRIC_KEYS: tuple[str, ...] = (
     "edge_precision",
@@ -111,8 +112,5 @@ def evaluate_meshes(
 
 
 def mean_scores(results: Sequence[MeshResult]) -> dict[str, float]:
-    """Mean of every metric key over the meshes, plus ``num_meshes``; empty is an error."""
-    if not results:
-        raise ValueError("no meshes to evaluate")
-    means = {k: float(np.mean([r.scores[k] for r in results])) for k in METRIC_KEYS}
-    return {**means, "num_meshes": len(results)}
+    """Mean of every metric key plus ``num_meshes``; an empty set is an error."""
+    return mean_of([r.scores for r in results], METRIC_KEYS)

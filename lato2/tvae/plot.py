@@ -14,8 +14,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
-from lato2.topology.knn import pair_keys
-from lato2.topology.tvae_eval import MeshResult
+from lato2.tvae.evaluate import MeshResult
+from lato2.tvae.knn import pair_keys
 from lato2.utils.figures import new_figure, png_bytes, unit_axes
 
 PAIRS_PER_ROW = 2  # meshes per row; each takes two panels

@@ -19,8 +19,12 @@ from torch import Tensor, nn
 
 from lato2.config.vvae import VVAEConfig
 from lato2.grid import from_offset
-from lato2.models.io import register_model
-from lato2.models.vvae_blocks import (
+from lato2.nn.io import register_model, with_args
+from lato2.nn.posterior import INIT_LOGVAR
+from lato2.sparse import SparseSubdivide, SparseTensor
+from lato2.sparse.pool import scatter_onto
+from lato2.sparse.tensor import find_keys, voxel_keys
+from lato2.vvae.blocks import (
     CrossBlock,
     DownBlock,
     Head,
@@ -32,16 +36,7 @@ from lato2.models.vvae_blocks import (
     sub_cell_index,
     transformer,
 )
-from lato2.models.vvae_targets import VertexTargets
-from lato2.sparse import SparseSubdivide, SparseTensor
-from lato2.sparse.pool import scatter_onto
-from lato2.sparse.tensor import find_keys, voxel_keys
-
-# Initial posterior log-variance. With the default 0 the sampled latent starts as unit noise
-# over a near-zero mean and the decoder sees no signal for the first hundreds of steps; a
-# small KL weight then barely pulls it back. Starting near-deterministic lets pruning learn.
-INIT_LOGVAR = -6.0
-
+from lato2.vvae.targets import VertexTargets
 
 # initial matched-filter scale: a vertex's own code has squared norm ~1 (`VertexPool`), so a
 # voxel holding one gains ~+4 on its logit, an empty one ~0 plus cross-talk
@@ -299,10 +294,7 @@ class VVAE(nn.Module):
         """A copy with per-level prune thresholds and the same weights (saved models keep
         their constructor config, so calibrated thresholds must live in a new config)."""
         cfg = self.config.model_copy(update={"prune_thresholds": tuple(thresholds)})
-        cfg = VVAEConfig.model_validate(cfg.model_dump())
-        new = VVAE(cfg, self.fine_res, self.latent_res).to(next(self.parameters()).device)
-        new.load_state_dict(self.state_dict())
-        return new.train(self.training)
+        return with_args(self, config=VVAEConfig.model_validate(cfg.model_dump()))
 
     # ------------------------------------------------------------------ both
     def forward(

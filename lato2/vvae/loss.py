@@ -5,9 +5,9 @@ from __future__ import annotations
 from torch import Tensor
 
 from lato2.config.vvae import VVAEConfig
-from lato2.models.losses import asymmetric_focal_loss, gaussian_kl
-from lato2.models.vvae import VVAEOutput
-from lato2.models.vvae_targets import VertexTargets
+from lato2.nn.losses import asymmetric_focal_loss, gaussian_kl
+from lato2.vvae.model import VVAEOutput
+from lato2.vvae.targets import VertexTargets
 
 
 def vvae_loss(

@@ -12,7 +12,7 @@ import math
 import torch
 from torch import Tensor, nn
 
-from lato2.models.layers import FourierEmbed
+from lato2.nn.layers import FourierEmbed
 
 _TOL = 1e-6
 

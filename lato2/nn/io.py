@@ -30,6 +30,7 @@ FORMAT = 1
 _REGISTRY: dict[str, type[nn.Module]] = {}
 _ARGS_ATTR = "_lato2_model_args"
 M = TypeVar("M", bound=type[nn.Module])
+M_ = TypeVar("M_", bound=nn.Module)
 
 
 class ModelIOError(ValueError):
@@ -120,7 +121,14 @@ def save_model(model: nn.Module, directory: str | Path, name: str = "model") -> 
     return directory / f"{name}.json"
 
 
+# Model modules that moved: a model.json written before the move (a teammate's DVC cache)
+# still loads. Only lato2 modules are ever imported, whatever the json says.
+MOVED_MODULES = {"lato2.models.vvae": "lato2.vvae.model", "lato2.models.tvae": "lato2.tvae.model"}
+
+
 def _resolve(key: str) -> type[nn.Module]:
+    module, _, name = key.partition(":")
+    key = f"{MOVED_MODULES.get(module, module)}:{name}"
     if key in _REGISTRY:
         return _REGISTRY[key]
     module = key.partition(":")[0]
@@ -196,3 +204,27 @@ def load_model(
     except RuntimeError as exc:
         raise ModelIOError(f"{weights} does not match {doc['class']}: {exc}") from None
     return model.to(device)
+
+
+def with_args(model: M_, **updates: Any) -> M_:
+    """A copy of a registered model with some constructor arguments replaced and the same
+    weights, device and train/eval mode. Saved models record their constructor arguments, so
+    a retuned inference knob (a threshold) must live in a new model's arguments to reach the
+    checkpoint."""
+    model = unwrap(model)
+    config = model_config(model)
+    args = {**config["args"], **{k: _to_json(v, k) for k, v in updates.items()}}
+    new = build_model({"class": config["class"], "args": args})
+    new.load_state_dict(model.state_dict())
+    return new.to(next(model.parameters()).device).train(model.training)
+
+
+def load_checked(checkpoint: str | Path, cls: type[M_], device: str | torch.device = "cpu") -> M_:
+    """A ``cls`` model from a directory holding ``model.json`` + ``model.safetensors``, or from
+    the path of either file; anything else (a V-VAE where a T-VAE is expected) is an error."""
+    ckpt = Path(checkpoint)
+    directory, name = (ckpt, "model") if ckpt.is_dir() else (ckpt.parent, ckpt.stem)
+    model = load_model(directory, name, device)
+    if not isinstance(model, cls):
+        raise ModelIOError(f"{ckpt} holds a {type(model).__name__}, not a {cls.__name__}")
+    return model
