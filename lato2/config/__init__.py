@@ -12,6 +12,7 @@ from lato2.config.base import Section
 from lato2.config.data import DataConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
+from lato2.config.latents import LatentsConfig
 from lato2.config.metrics import MetricsConfig
 from lato2.config.sample import SampleConfig
 from lato2.config.split import SplitConfig
@@ -37,6 +38,7 @@ class Params(Section):
     data: DataConfig = DataConfig()
     vvae: VVAEConfig = VVAEConfig()
     tvae: TVAEConfig = TVAEConfig()
+    latents: LatentsConfig = LatentsConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:

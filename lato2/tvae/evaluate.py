@@ -31,6 +31,7 @@ from lato2.metrics.sampling import triangle_frames
 from lato2.metrics.scores import mean_scores as mean_of
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import PairScores
 
 METRIC_KEYS: tuple[str, ...] = (
     "edge_precision",
@@ -76,11 +77,19 @@ def _surface(pred: PolyMesh, gt_vertices: np.ndarray, gt_tris: np.ndarray, param
 def score_mesh(model: TVAE, item: dict, params: Params) -> MeshResult:
     """Reconstruct one store item's connectivity and score it against the item."""
     v = np.asarray(item["vertices"], np.float64)
+    pred = model.reconstruct(v, np.asarray(item["edges"], np.int64).reshape(-1, 2))
+    return score_edges(pred, item, params, model.config.recover_max_degree)
+
+
+def score_edges(pred: PairScores, item: dict, params: Params, max_degree: float) -> MeshResult:
+    """Score predicted edges over a store item's own vertices: faces are recovered from them
+    and compared with the item's polygons, the surface with its triangles. Any predictor of
+    edges for known vertices (the T-VAE, the T-Flow, a classical anchor) is scored here."""
+    v = np.asarray(item["vertices"], np.float64)
     gt_e = np.asarray(item["edges"], np.int64).reshape(-1, 2)
-    pred = model.reconstruct(v, gt_e)
     pred_e, probs = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     # A graph far denser than any mesh (an untrained model) would make cycle search explode.
-    too_dense = 2 * len(pred_e) > model.config.recover_max_degree * max(len(v), 1)
+    too_dense = 2 * len(pred_e) > max_degree * max(len(v), 1)
     faces = (
         []
         if too_dense

@@ -166,18 +166,45 @@ class TVAE(nn.Module):
     def reconstruct(self, vertices: np.ndarray | Tensor, edges: np.ndarray | Tensor) -> PairScores:
         """Encode one mesh's connectivity, decode it back (mean latent), per the config's
         ``pair_mode``, ``threshold`` and ``chunk_size``; kNN mode also reports recall."""
+        v, e = _numpy(vertices), _numpy(edges)
+        batch = collate_meshes([(v, e)]).to(next(self.parameters()).device)
+        z = None
+        if not self.config.deterministic:
+            frame = self.sketch_frame(batch) if self.sketch is not None else None
+            z = self.encode(batch, frame)[0][0]
+        return self.decode_edges(v, z, true_edges=e)
+
+    @torch.no_grad()
+    def decode_edges(
+        self,
+        vertices: np.ndarray | Tensor,
+        z: Tensor | None,
+        true_edges: np.ndarray | Tensor | None = None,
+    ) -> PairScores:
+        """Edges of one mesh from its vertices ``[N,3]`` and a per-vertex latent ``z [N,L]``
+        alone: no ground-truth edges, no encoder. This is how a flow's sampled latent becomes
+        connectivity. ``z`` is None for a deterministic T-VAE. ``true_edges`` only lets kNN
+        mode report its candidate recall."""
         c = self.config
-        v = np.asarray(vertices.detach().cpu() if isinstance(vertices, Tensor) else vertices)
-        e = np.asarray(edges.cpu() if isinstance(edges, Tensor) else edges)
+        v = _numpy(vertices)
         device = next(self.parameters()).device
-        batch = collate_meshes([(v, e)]).to(device)
-        out = self(batch, sample=False)
-        h, f = out.h[0], (None if out.readout is None else out.readout.mesh(0, len(v)))
+        empty = np.zeros((0, 2), np.int64)
+        batch = collate_meshes([(v, empty)]).to(device)
+        zb = None if z is None else z.to(device).reshape(1, len(v), -1)
+        h = self.decode(zb, batch)[0]
+        f = None
+        if self.sketch is not None and zb is not None:
+            f = self.sketch.readout(zb, self.sketch_frame(batch)).mesh(0, len(v))
         if c.pair_mode == "knn":
+            e = None if true_edges is None else _numpy(true_edges)
             return decode_knn(
                 self.edge_head, h, v, c.infer_knn_k, c.threshold, c.chunk_size, e, extra=f
             )
         return decode_all_pairs(self.edge_head, h, c.threshold, c.chunk_size, extra=f)
+
+
+def _numpy(x: np.ndarray | Tensor) -> np.ndarray:
+    return np.asarray(x.detach().cpu() if isinstance(x, Tensor) else x)
 
 
 def _init_posterior_(layer: nn.Linear, latent_dim: int) -> None:
