@@ -16,6 +16,7 @@ from lato2.config.metrics import MetricsConfig
 from lato2.config.sample import SampleConfig
 from lato2.config.split import SplitConfig
 from lato2.config.synth import SynthConfig
+from lato2.config.tflow import TFlowConfig
 from lato2.config.topo import TopoConfig
 from lato2.config.tvae import TVAEConfig
 from lato2.config.vvae import VVAEConfig
@@ -37,6 +38,7 @@ class Params(Section):
     data: DataConfig = DataConfig()
     vvae: VVAEConfig = VVAEConfig()
     tvae: TVAEConfig = TVAEConfig()
+    tflow: TFlowConfig = TFlowConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:

@@ -1,0 +1,85 @@
+"""T-Flow sizes and knobs (paper §3.2 "Topology Flow Model"): the velocity network over
+per-vertex topology latents, conditioned on the realized vertices and a coarse geometric
+context c_g. Defaults are a small CPU model; `TFlowConfig.paper` gives TRELLIS-like sizes
+(the paper gives none for the T-Flow)."""
+
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from lato2.config.base import Section
+from lato2.config.train import TrainConfig
+
+_TFLOW_TRAIN = TrainConfig(
+    lr=1e-3,
+    batch_size=4,
+    max_steps=2000,
+    warmup_steps=50,
+    min_lr_ratio=0.05,
+    checkpoint_every=250,
+    log_every=10,
+)
+
+
+class TFlowConfig(Section):
+    width: int = Field(128, ge=8)  # transformer width
+    heads: int = Field(4, ge=1)
+    depth: int = Field(4, ge=1)  # blocks: adaLN-Zero, self-attention, cross-attention to c_g, MLP
+    mlp_ratio: float = Field(4.0, gt=0)
+    fourier_width: int = Field(48, ge=6)  # sinusoid features of the vertex position, multiple of 6
+    bins: int = Field(1024, ge=2, le=65536)  # coordinate quantisation per axis, as the T-VAE's
+    rope: bool = True  # 3D RoPE on the binned coordinates in self-attention
+    rope_base: float = Field(10000.0, gt=1)
+    # per-vertex topology latent: must equal tvae.latent_dim (the stage checks)
+    latent_dim: int = Field(48, ge=1)
+    qk_norm: bool = True  # the paper's RMSNorm on queries and keys
+    time_freq_dim: int = Field(256, ge=2)  # sinusoids of t*1000 before the timestep MLP
+    # coarse geometric context c_g = 3DCNN(S) through cross-attention; off = null token only
+    cg: bool = True
+    cg_res: int = Field(16, ge=1)  # occupancy grid resolution (= grid.latent_res at run time)
+    cg_channels: int = Field(32, ge=1)  # channels of the 3D CNN
+    # strided convs bring the occupancy down to cg_tokens_res^3 cells, one token each
+    cg_tokens_res: int = Field(8, ge=1)
+    cg_dropout: float = Field(0.1, ge=0, le=1)  # P(c_g dropped for a training sample)
+    dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
+    num_threads: int = Field(1, ge=0)  # torch CPU threads in the stage; 0 = torch default
+    train: TrainConfig = _TFLOW_TRAIN
+
+    @model_validator(mode="after")
+    def _shapes(self) -> TFlowConfig:
+        if self.fourier_width % 6:
+            raise ValueError("fourier_width must be a multiple of 6 (3 axes x sin/cos)")
+        if self.width % self.heads:
+            raise ValueError("width must be divisible by heads")
+        if self.rope and self.width // self.heads < 6:
+            raise ValueError("rope needs width/heads >= 6")
+        if self.time_freq_dim % 2:
+            raise ValueError("time_freq_dim must be even (sin/cos pairs)")
+        ratio = self.cg_res // self.cg_tokens_res
+        if self.cg_res % self.cg_tokens_res or ratio & (ratio - 1):
+            raise ValueError("cg_res / cg_tokens_res must be a power of two (stride-2 convs)")
+        return self
+
+    @classmethod
+    def paper(cls, **overrides: object) -> TFlowConfig:
+        """Paper scale: 1024 bins, Fourier width 768 and d_z = 16 as the paper's T-VAE, and a
+        64^3 occupancy downsampled to 16^3 context tokens (as the authors' release).
+
+        The paper gives no T-Flow sizes: width 1024, 16 heads, 24 blocks follow TRELLIS's
+        large flow transformer."""
+        return cls(**{**PAPER_SIZES, **overrides})
+
+
+PAPER_SIZES: dict[str, object] = dict(
+    bins=1024,
+    fourier_width=768,
+    width=1024,
+    heads=16,
+    depth=24,
+    latent_dim=16,
+    qk_norm=True,
+    cg=True,
+    cg_res=64,
+    cg_channels=128,
+    cg_tokens_res=16,
+)
