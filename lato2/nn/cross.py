@@ -1,0 +1,44 @@
+"""Cross-attention from tokens to a set of context tokens (shared by both flows).
+
+Queries come from the tokens, keys and values from the context; a `KeyPaddingMask` on the
+context hides padding (contexts of different length in one batch). Optional RMSNorm on
+queries and keys, as in self-attention: the logits stay bounded whatever the context's scale.
+No RoPE: the context carries its own position code.
+"""
+
+from __future__ import annotations
+
+from torch import Tensor, nn
+
+from lato2.nn.layers import attend
+from lato2.nn.masks import KeyPaddingMask
+
+
+class CrossAttention(nn.Module):
+    def __init__(
+        self, dim: int, heads: int, context_dim: int | None = None, qk_norm: bool = False
+    ) -> None:
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"width {dim} is not divisible by heads {heads}")
+        self.heads, self.head_dim = heads, dim // heads
+        self.q = nn.Linear(dim, dim)
+        self.kv = nn.Linear(context_dim or dim, 2 * dim)
+        self.out = nn.Linear(dim, dim)
+        self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+        self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+
+    def forward(
+        self,
+        x: Tensor,
+        context: Tensor,
+        context_mask: KeyPaddingMask | None = None,
+        max_dense_n: int = 4096,
+    ) -> Tensor:
+        """``x [B,N,D]``, ``context [B,M,Dc]``; ``context_mask`` hides padding context rows."""
+        b, n, _ = x.shape
+        m = context.shape[1]
+        q = self.q(x).view(b, n, self.heads, self.head_dim).transpose(1, 2)
+        k, v = self.kv(context).view(b, m, 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        o = attend(self.q_norm(q), self.k_norm(k), v, context_mask, max_dense_n)
+        return self.out(o.transpose(1, 2).reshape(b, n, -1))

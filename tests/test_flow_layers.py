@@ -1,0 +1,59 @@
+"""The flows' shared layers: cross-attention, FlowBlock, timestep embedding, 3D sin-cos code."""
+
+from __future__ import annotations
+
+import torch
+
+from lato2.nn.cross import CrossAttention
+from lato2.nn.flow_block import FlowBlock
+from lato2.nn.masks import KeyPaddingMask
+from lato2.nn.posenc import grid_positions, sincos_3d
+from lato2.nn.timestep import TimestepEmbed
+
+
+def test_cross_attention_ignores_padded_context_and_is_row_wise() -> None:
+    torch.manual_seed(0)
+    ca = CrossAttention(16, 2, context_dim=8, qk_norm=True)
+    x, ctx = torch.randn(2, 5, 16), torch.randn(2, 7, 8)
+    visible = torch.ones(2, 7, dtype=torch.bool)
+    visible[1, 4:] = False
+    out = ca(x, ctx, KeyPaddingMask(visible))
+    ctx2 = ctx.clone()
+    ctx2[1, 4:] = 100.0
+    torch.testing.assert_close(ca(x, ctx2, KeyPaddingMask(visible)), out)
+    torch.testing.assert_close(ca(x[1:, :3], ctx[1:, :4]), out[1:, :3], atol=1e-6, rtol=0)
+    ctx2[1, 0] += 1.0  # a visible context row is read
+    assert (ca(x, ctx2, KeyPaddingMask(visible))[1] - out[1]).abs().max() > 1e-4
+    # query chunking (max_dense_n) gives the same rows
+    torch.testing.assert_close(ca(x, ctx, KeyPaddingMask(visible), max_dense_n=2), out)
+
+
+def test_fresh_flow_block_is_the_identity_and_then_reads_cond_and_context() -> None:
+    torch.manual_seed(0)
+    blk = FlowBlock(16, 2, cond_dim=8)
+    x, cond, ctx = torch.randn(2, 5, 16), torch.randn(2, 8), torch.randn(2, 3, 16)
+    assert torch.equal(blk(x, cond, ctx), x)
+    with torch.no_grad():
+        for p in blk.parameters():
+            if not p.any():
+                p.normal_(std=0.3)
+    out = blk(x, cond, ctx)
+    assert (blk(x, cond + 1, ctx) - out).abs().max() > 1e-3
+    assert (blk(x, cond, ctx + 1) - out).abs().max() > 1e-3
+
+
+def test_timestep_embed_separates_nearby_times() -> None:
+    torch.manual_seed(0)
+    emb = TimestepEmbed(32, freq_dim=64)
+    e = emb(torch.tensor([0.5, 0.501, 0.5]))
+    assert e.shape == (3, 32)
+    torch.testing.assert_close(e[0], e[2])
+    assert (e[0] - e[1]).abs().max() > 1e-3  # t is scaled by 1000 before the sinusoids
+
+
+def test_sincos_3d_codes_are_distinct_per_cell() -> None:
+    pos = grid_positions(4)
+    assert pos.shape == (64, 3) and torch.equal(pos[5], torch.tensor([0, 1, 1]))
+    code = sincos_3d(pos, 20)  # 3 frequencies per axis, 2 zero channels
+    assert code.shape == (64, 20) and torch.equal(code[:, 18:], torch.zeros(64, 2))
+    assert torch.cdist(code, code).fill_diagonal_(1.0).min() > 1e-2
