@@ -1,0 +1,120 @@
+"""Topology flow (paper §3.2): the velocity v(z_t, t, V, c_g) over per-vertex topology latents.
+
+One token per realized vertex: a linear projection of its noisy latent plus a Fourier
+embedding of its binned position, with 3D RoPE on the binned coordinates in self-attention.
+There is deliberately no vertex-index embedding (the authors' release has one): without it the
+velocity is permutation-equivariant, so the sampled topology cannot depend on vertex order.
+Each `FlowBlock` is adaLN-Zero on the timestep embedding, self-attention over the mesh's valid
+vertices (QK-RMSNorm, the paper's fix for vertex sets of widely varying size), cross-attention
+to the geometric context c_g (`GeoContext` over the coarse occupancy S), then an MLP.
+
+A sample whose c_g is dropped (``drop_cg``, no ``occupancy``, or ``config.cg`` off) attends to
+one learned null token instead, so the flow also runs without geometry (editing). The output
+layer is zero-initialised (TRELLIS): a fresh model predicts v = 0. Time follows
+`lato2.flow`: ``z_t = (1 - t) z + t eps``, t in [0, 1], t = 0 is data.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from lato2.config.tflow import TFlowConfig
+from lato2.nn.flow_block import FlowBlock
+from lato2.nn.io import register_model
+from lato2.nn.layers import Rope3D
+from lato2.nn.masks import KeyPaddingMask
+from lato2.nn.timestep import TimestepEmbed
+from lato2.nn.vertex_embed import VertexEmbed, quantize
+from lato2.tflow.context import GeoContext
+
+
+@register_model
+class TFlow(nn.Module):
+    def __init__(self, config: TFlowConfig | None = None) -> None:
+        super().__init__()
+        c = self.config = config if config is not None else TFlowConfig()
+        self.z_in = nn.Linear(c.latent_dim, c.width)
+        self.pos_embed = VertexEmbed(c.bins, c.fourier_width, c.width)
+        self.rope = Rope3D(c.width // c.heads, c.rope_base) if c.rope else None
+        self.t_embed = TimestepEmbed(c.width, c.time_freq_dim)
+        self.geo = GeoContext(c.cg_res, c.cg_channels, c.cg_tokens_res, c.width) if c.cg else None
+        self.null = nn.Parameter(torch.randn(1, 1, c.width) * 0.02)
+        self.blocks = nn.ModuleList(
+            FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm)
+            for _ in range(c.depth)
+        )
+        self.out = nn.Linear(c.width, c.latent_dim)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(
+        self,
+        z_t: Tensor,
+        t: Tensor,
+        coords: Tensor,
+        valid: Tensor,
+        occupancy: Tensor | None = None,
+        drop_cg: Tensor | None = None,
+    ) -> Tensor:
+        """Velocity ``[B,N,L]`` (0 on padding rows) of ``z_t [B,N,L]`` at times ``t [B]``, for
+        vertices ``coords [B,N,3]`` in [-0.5, 0.5] with ``valid [B,N]`` marking real rows.
+        ``occupancy``: dense ``[B,1,R,R,R]`` (R = ``cg_res``, see `occupancy_grid`);
+        ``drop_cg [B]`` bool: these samples see the null token instead of c_g."""
+        c = self.config
+        self._check(z_t, t, coords, valid, occupancy, drop_cg)
+        pad = ~valid[..., None]  # padding rows never reach a valid one, whatever they hold
+        ij = quantize(coords.masked_fill(pad, 0.0), c.bins)
+        x = self.z_in(z_t.masked_fill(pad, 0.0)) + self.pos_embed(ij)
+        cond = self.t_embed(t)
+        ctx, ctx_mask = self.context(occupancy, drop_cg, x.shape[0])
+        mask = None if bool(valid.all()) else KeyPaddingMask(valid)
+        cs = self.rope.angles(ij) if self.rope is not None else None
+        for blk in self.blocks:
+            x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
+        return self.out(F.layer_norm(x, x.shape[-1:])).masked_fill(pad, 0.0)
+
+    def context(
+        self, occupancy: Tensor | None, drop_cg: Tensor | None, batch: int
+    ) -> tuple[Tensor, KeyPaddingMask | None]:
+        """Context tokens ``[B,1+T,D]`` and their mask: row 0 is the null token, visible only
+        to dropped samples, which see nothing else; the others see only the c_g tokens."""
+        null = self.null.expand(batch, 1, -1)
+        if self.geo is None or occupancy is None or (drop_cg is not None and bool(drop_cg.all())):
+            return null, None
+        tokens = self.geo(occupancy)
+        if drop_cg is None or not bool(drop_cg.any()):
+            return tokens, None
+        keep = ~drop_cg[:, None]
+        visible = torch.cat([drop_cg[:, None], keep.expand(-1, tokens.shape[1])], dim=1)
+        return torch.cat([null.to(tokens.dtype), tokens], dim=1), KeyPaddingMask(visible)
+
+    def _check(
+        self,
+        z_t: Tensor,
+        t: Tensor,
+        coords: Tensor,
+        valid: Tensor,
+        occupancy: Tensor | None,
+        drop_cg: Tensor | None,
+    ) -> None:
+        c = self.config
+        if valid.dim() != 2 or valid.dtype != torch.bool:
+            raise ValueError("valid must be a [B,N] bool tensor")
+        b, n = valid.shape
+        if z_t.shape != (b, n, c.latent_dim):
+            raise ValueError(
+                f"z_t {tuple(z_t.shape)} is not [B,N,latent_dim] = {(b, n, c.latent_dim)}"
+            )
+        if coords.shape != (b, n, 3):
+            raise ValueError(f"coords {tuple(coords.shape)} is not [B,N,3] = {(b, n, 3)}")
+        if t.shape != (b,):
+            raise ValueError(f"t {tuple(t.shape)} is not [B] = {(b,)}")
+        r = c.cg_res
+        if occupancy is not None and occupancy.shape != (b, 1, r, r, r):
+            raise ValueError(
+                f"occupancy {tuple(occupancy.shape)} is not [B,1,R,R,R], R = cg_res = {r}"
+            )
+        if drop_cg is not None and (drop_cg.shape != (b,) or drop_cg.dtype != torch.bool):
+            raise ValueError("drop_cg must be a [B] bool tensor")
