@@ -5,6 +5,8 @@ context c_g. Defaults are a small CPU model; `TFlowConfig.paper` gives TRELLIS-l
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field, model_validator
 
 from lato2.config.base import Section
@@ -43,6 +45,19 @@ class TFlowConfig(Section):
     cg_dropout: float = Field(0.1, ge=0, le=1)  # P(c_g dropped for a training sample)
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
     num_threads: int = Field(1, ge=0)  # torch CPU threads in the stage; 0 = torch default
+    # training data: meshes above max_vertices are left out of training (not of evaluation);
+    # a batch item is a pack of meshes of similar size with at most token_budget padded
+    # tokens (pack size x its largest mesh), so big and small meshes train equally well
+    max_vertices: int = Field(1024, ge=2)
+    token_budget: int = Field(2048, ge=2)
+    # training times: logit-normal(t_mean, t_std) (TRELLIS: 1, 1), or uniform
+    t_distribution: Literal["logit_normal", "uniform"] = "logit_normal"
+    t_mean: float = 0.0
+    t_std: float = Field(1.0, gt=0)
+    # sampler: Euler from t=1 to t=0 in `steps` steps, times rescaled by `rescale` (TRELLIS)
+    steps: int = Field(24, ge=1)
+    rescale: float = Field(1.0, gt=0)
+    plot_meshes: int = Field(4, ge=0)  # val meshes in val_wireframes.png
     train: TrainConfig = _TFLOW_TRAIN
 
     @model_validator(mode="after")
@@ -55,6 +70,8 @@ class TFlowConfig(Section):
             raise ValueError("rope needs width/heads >= 6")
         if self.time_freq_dim % 2:
             raise ValueError("time_freq_dim must be even (sin/cos pairs)")
+        if self.token_budget < self.max_vertices:
+            raise ValueError("token_budget must be >= max_vertices (one mesh fills a pack)")
         ratio = self.cg_res // self.cg_tokens_res
         if self.cg_res % self.cg_tokens_res or ratio & (ratio - 1):
             raise ValueError("cg_res / cg_tokens_res must be a power of two (stride-2 convs)")

@@ -1,0 +1,82 @@
+"""T-Flow scores on stored meshes (paper Table 5 rows 2-3, Table 6).
+
+Per mesh: sample a topology latent for its vertices (the noise seeded by the mesh id), decode
+edges with the T-VAE decoder alone (`TVAE.decode_edges`: no ground-truth edges, no encoder),
+recover faces and score them with the T-VAE's scorer (`lato2.tvae.evaluate.score_edges`), so
+the keys and rules are those of `eval-tvae`. Meshes above ``tflow.max_vertices`` are still
+decoded and scored; `split_by_size` reports them apart.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch
+
+from lato2.config import Params
+from lato2.data.store import SampleStore
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats, sample_latent
+from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
+from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import PairScores
+
+
+def predict_edges(
+    tflow: TFlow,
+    tvae: TVAE,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    occupancy: np.ndarray | None,
+    steps: int,
+    rescale: float,
+    seed: int,
+    key: str,
+) -> PairScores:
+    """Edges for a bare vertex set: T-Flow latent, then the T-VAE decoder."""
+    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key)
+    return tvae.decode_edges(vertices, z)
+
+
+@torch.no_grad()
+def evaluate_meshes(
+    tflow: TFlow,
+    tvae: TVAE,
+    stats: LatentStats,
+    store: SampleStore,
+    indices: Sequence[int],
+    params: Params,
+    *,
+    geometry: bool = True,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> list[MeshResult]:
+    """Scores of the meshes at store positions ``indices``, ground-truth vertices; c_g from
+    the store's coarse structure (``geometry``) or the null token."""
+    cfg = tflow.config  # the sampler it was trained and validated with
+    steps = cfg.steps if steps is None else steps
+    seed = params.seed if seed is None else seed
+    tflow.eval()
+    tvae.eval()
+    out = []
+    for i in indices:
+        item = store.get(int(i), keys=(*EVAL_KEYS, "coarse_coords"))
+        v = np.asarray(item["vertices"], np.float32)
+        occ = np.asarray(item["coarse_coords"]) if geometry else None
+        pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
+        out.append(score_edges(pred, item, params, tvae.config.recover_max_degree))
+    return out
+
+
+def split_by_size(results: Sequence[MeshResult], max_vertices: int) -> dict[str, Any]:
+    """Mean scores of all meshes, plus the edge and face F1 of those above ``max_vertices``
+    (a size never seen in training) as ``large_*``, kept flat so metrics tables stay narrow."""
+    metrics: dict[str, Any] = mean_scores(results)
+    large = [r for r in results if len(r.vertices) > max_vertices]
+    metrics["large_num_meshes"] = len(large)
+    if large:
+        big = mean_scores(large)
+        metrics["large_edge_f1"], metrics["large_face_f1"] = big["edge_f1"], big["face_f1"]
+    return metrics

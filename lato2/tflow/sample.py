@@ -1,0 +1,85 @@
+"""Sampling a topology latent for a vertex set: the T-Flow's inference, one mesh at a time.
+
+The noise comes from ``generator_for(seed, key)`` (key: the mesh id), so a mesh's sample
+does not depend on which others are evaluated with it; the Euler sampler runs t from 1 to 0
+and the result is denormalised with the train-split stats the flow was trained on.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from lato2.flow import generator_for, noise_like, sample
+from lato2.tflow.model import TFlow
+from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
+from lato2.utils.atomic import write_json
+
+STATS_FILE = "latent_stats.json"
+
+
+@dataclass(frozen=True)
+class LatentStats:
+    """Per-channel mean and std of the T-VAE latents the flow was trained on."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    def save(self, directory: str | Path) -> None:
+        write_json(
+            Path(directory) / STATS_FILE, {"mean": self.mean.tolist(), "std": self.std.tolist()}
+        )
+
+    @classmethod
+    def load(cls, directory: str | Path) -> LatentStats:
+        path = Path(directory) / STATS_FILE
+        if not path.is_file():
+            raise FileNotFoundError(f"{path} not found: is {directory} a train-tflow output?")
+        doc = json.loads(path.read_text())
+        return cls(np.asarray(doc["mean"], np.float32), np.asarray(doc["std"], np.float32))
+
+
+@torch.no_grad()
+def sample_latent(
+    model: TFlow,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    occupancy: np.ndarray | None,
+    steps: int,
+    rescale: float,
+    seed: int,
+    key: str,
+) -> Tensor:
+    """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5].
+
+    ``occupancy``: the structure's cells ``[C,3]`` at ``cg_res``; None uses the null token
+    (no geometric context). `structure_of` gives the cells of the vertex set itself."""
+    model.eval()
+    device = next(model.parameters()).device
+    n, dim = len(vertices), model.config.latent_dim
+    coords = torch.as_tensor(np.asarray(vertices, np.float32), device=device)[None]
+    valid = torch.ones(1, n, dtype=torch.bool, device=device)
+    occ = drop = None
+    if occupancy is not None:
+        cells = torch.as_tensor(np.asarray(occupancy), dtype=torch.long)
+        occ = occupancy_grid([cells], model.config.cg_res).to(device)
+        drop = torch.zeros(1, dtype=torch.bool, device=device)
+    noise = noise_like((1, n, dim), generator_for(seed, "tflow", key), device=device)
+
+    def velocity(z: Tensor, t: Tensor) -> Tensor:
+        return model(z, t.reshape(1), coords, valid, occ, drop)
+
+    z = sample(velocity, noise, steps, rescale)[0]
+    mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
+    std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
+    return z * std + mean
+
+
+def structure_of(vertices: np.ndarray, res: int) -> np.ndarray:
+    """The coarse structure S of a bare vertex set: the cells at ``res`` that hold a vertex."""
+    return voxelize_vertices(torch.as_tensor(np.asarray(vertices, np.float32)), res).numpy()

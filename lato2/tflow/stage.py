@@ -1,0 +1,160 @@
+"""Stage logic of `lato2 train-tflow`, `lato2 eval-tflow` and `lato2 connect`.
+
+``train_tflow`` writes into ``out``: ``model.json`` + ``model.safetensors``,
+``latent_stats.json`` (the train-split T-VAE latent stats the flow samples in),
+``checkpoints/last/``, ``live/``, ``metrics.json`` (val split, ground-truth vertices, the
+keys of `eval-tvae` plus ``large_*``) and ``val_wireframes.png``.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch.distributed as dist
+
+from lato2.config import Params
+from lato2.data.latents import open_latents
+from lato2.data.store import SampleStore, open_store
+from lato2.mesh.polymesh import PolyMesh
+from lato2.nn.io import load_checked
+from lato2.tflow.data import PackDataset, collate_packs
+from lato2.tflow.evaluate import evaluate_meshes, predict_edges, split_by_size
+from lato2.tflow.loss import loss_fn
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats, structure_of
+from lato2.topology.faces import recover_faces
+from lato2.train import fit
+from lato2.train.rng import seed_all
+from lato2.tvae.model import TVAE
+from lato2.tvae.plot import wireframe_png
+from lato2.tvae.stage import plot_indices
+from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.threads import torch_threads
+
+METRICS_FILE = "metrics.json"
+PLOT_FILE = "val_wireframes.png"
+log = logging.getLogger(__name__)
+
+
+def _check(params: Params, store: SampleStore, tvae: TVAE) -> None:
+    cfg = params.tflow
+    if cfg.latent_dim != tvae.config.latent_dim:
+        raise ValueError(
+            f"tflow.latent_dim {cfg.latent_dim} != the T-VAE's latent_dim {tvae.config.latent_dim}"
+        )
+    res = store.params.get("grid", {}).get("latent_res")
+    if res != cfg.cg_res:
+        raise ValueError(f"tflow.cg_res {cfg.cg_res} != the store's grid.latent_res {res}")
+
+
+def train_tflow(
+    latents_path: str | Path,
+    store_path: str | Path,
+    tvae_dir: str | Path,
+    out: str | Path,
+    params: Params,
+) -> dict[str, Any]:
+    """Train (or resume) the T-Flow on the train split's cached latents; val metrics."""
+    with torch_threads(params.tflow.num_threads):
+        return _train(latents_path, store_path, tvae_dir, out, params)
+
+
+def _train(
+    latents_path: str | Path,
+    store_path: str | Path,
+    tvae_dir: str | Path,
+    out: str | Path,
+    params: Params,
+) -> dict[str, Any]:
+    cfg, out = params.tflow, Path(out)
+    store, latents = open_store(store_path), open_latents(latents_path)
+    tvae = load_checked(tvae_dir, TVAE)
+    _check(params, store, tvae)
+    val = store.split_indices("val")
+    data = PackDataset(
+        store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic
+    )
+    log.info(
+        "train-tflow: %d packs of %d meshes (%d skipped: above max_vertices or no latent)",
+        len(data),
+        sum(len(p) for p in data.packs),
+        data.skipped,
+    )
+    stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
+    seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
+    result = fit(
+        TFlow(cfg),
+        data,
+        loss_fn,
+        cfg.train,
+        out,
+        collate_fn=collate_packs(cfg.cg_res),
+        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
+        restart_finished=True,
+    )
+    if dist.is_initialized() and dist.get_rank() != 0:
+        return {}
+    stats.save(out)
+    results = evaluate_meshes(result.model, tvae, stats, store, val, params)
+    metrics = split_by_size(results, cfg.max_vertices)
+    write_json(out / METRICS_FILE, metrics)
+    shown = [results[val.index(i)] for i in plot_indices(store, val, cfg.plot_meshes)]
+    write_bytes(out / PLOT_FILE, wireframe_png(shown))
+    return metrics
+
+
+def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
+    return load_checked(directory, TFlow), LatentStats.load(directory)
+
+
+def eval_tflow(
+    checkpoint: str | Path,
+    store_path: str | Path,
+    out: str | Path,
+    params: Params,
+    tvae_dir: str | Path,
+    split: str | None = None,
+    geometry: bool = True,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """Ground-truth vertices + T-Flow on any store (or one split); means written to ``out``."""
+    tflow, stats = load_tflow(checkpoint)
+    tvae, store = load_checked(tvae_dir, TVAE), open_store(store_path)
+    with torch_threads(params.tflow.num_threads):
+        results = evaluate_meshes(
+            tflow, tvae, stats, store, store.split_indices(split), params,
+            geometry=geometry, steps=steps, seed=seed,
+        )  # fmt: skip
+    metrics = split_by_size(results, tflow.config.max_vertices)
+    write_json(out, metrics)
+    return metrics
+
+
+def connect(
+    vertices: np.ndarray,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> PolyMesh:
+    """A polygon mesh for a bare vertex set ``[N,3]`` already in [-0.5, 0.5]: the T-Flow
+    samples a latent (c_g from the vertices' own coarse cells), the T-VAE decoder gives edges,
+    face recovery gives polygons."""
+    tflow, stats = load_tflow(tflow_dir)
+    tvae = load_checked(tvae_dir, TVAE)
+    cfg = tflow.config
+    v = np.asarray(vertices, np.float32)
+    occ = structure_of(v, cfg.cg_res) if cfg.cg else None
+    with torch_threads(params.tflow.num_threads):
+        pred = predict_edges(
+            tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
+            params.seed if seed is None else seed, "connect",
+        )  # fmt: skip
+    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
+    faces = recover_faces(v.astype(np.float64), e, p, params.topo.max_face_sides, params.topo)
+    return PolyMesh.from_polygons(v.astype(np.float64), faces)

@@ -1,0 +1,119 @@
+"""`lato2 train-tflow`, `lato2 eval-tflow` and `lato2 connect` (logic in lato2.tflow.stage)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pipeline.common import (
+    STAGE_ERRORS,
+    CheckpointOpt,
+    ParamsOpt,
+    SplitOpt,
+    StoreOpt,
+    params_or_exit,
+    run_stage,
+)
+
+TVAEOpt = Annotated[Path, typer.Option("--tvae", help="T-VAE model directory (its decoder)")]
+StepsOpt = Annotated[int | None, typer.Option("--steps", min=1, help="sampler steps")]
+SeedOpt = Annotated[int | None, typer.Option("--seed", min=0, help="sampling seed")]
+
+
+def _errors() -> tuple[type[Exception], ...]:
+    from lato2.mesh.io import MeshFormatError
+    from lato2.nn.io import ModelIOError
+
+    return (*STAGE_ERRORS, ModelIOError, MeshFormatError)
+
+
+def _echo(stage: str, m: dict, out: Path) -> None:
+    typer.echo(
+        f"{stage}: {m['num_meshes']} meshes, edge F1 {m['edge_f1']:.4f}, face F1 "
+        f"{m['face_f1']:.4f}, CD-L1 {m['cd_l1']:.6f} -> {out}"
+    )
+
+
+def train(
+    latents: Annotated[Path, typer.Option("--latents", help="latent store")] = Path(
+        "build/latents"
+    ),
+    store: StoreOpt = Path("build/samples"),
+    tvae: TVAEOpt = Path("build/tvae"),
+    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/tflow"),
+    params: ParamsOpt = Path("params.yaml"),
+) -> None:
+    """Train the T-Flow on cached T-VAE latents; val metrics (GT vertices) to OUT/metrics.json."""
+    from lato2.tflow.stage import train_tflow
+
+    p = params_or_exit(params)
+    m = run_stage("train-tflow", lambda: train_tflow(latents, store, tvae, out, p), _errors())
+    if m:
+        _echo("train-tflow", m, out)
+
+
+def evaluate(
+    store: StoreOpt,
+    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    checkpoint: CheckpointOpt = Path("build/tflow"),
+    split: SplitOpt = None,
+    params: ParamsOpt = Path("params.yaml"),
+    tvae: TVAEOpt = Path("build/tvae"),
+    geometry: Annotated[
+        bool, typer.Option("--geometry/--no-geometry", help="c_g from the store, or the null token")
+    ] = True,
+    steps: StepsOpt = None,
+    seed: SeedOpt = None,
+) -> None:
+    """Ground-truth vertices + T-Flow + T-VAE decoder on any store; mean scores to OUT."""
+    from lato2.tflow.stage import eval_tflow
+
+    p = params_or_exit(params)
+    m = run_stage(
+        "eval-tflow",
+        lambda: eval_tflow(checkpoint, store, out, p, tvae, split, geometry, steps, seed),
+        _errors(),
+    )
+    _echo("eval-tflow", m, out)
+
+
+def connect(
+    vertices: Annotated[Path, typer.Option("--vertices", help="PLY, OBJ, XYZ or NPY vertex set")],
+    out: Annotated[Path, typer.Option("--out", help="mesh file: OBJ (polygons), PLY or GLB")],
+    tflow: Annotated[Path, typer.Option("--tflow", help="T-Flow model directory")] = Path(
+        "build/tflow"
+    ),
+    tvae: TVAEOpt = Path("build/tvae"),
+    params: ParamsOpt = Path("params.yaml"),
+    steps: StepsOpt = None,
+    seed: SeedOpt = None,
+) -> None:
+    """A polygon mesh for any vertex set: the vertices are normalised into the model's frame,
+    connected, and the mesh is mapped back to their frame."""
+    p = params_or_exit(params)
+
+    def work() -> tuple[int, int]:
+        from lato2.mesh.normalize import bbox_transform
+        from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
+        from lato2.tflow.stage import connect as connect_vertices
+
+        if out.suffix.lower() not in MESH_FORMATS:
+            raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
+        pts, _ = load_points(vertices)
+        if len(pts) < 3:
+            raise ValueError(f"{vertices}: {len(pts)} vertices; a mesh needs at least 3")
+        centre, scale = bbox_transform(pts, str(vertices))
+        mesh = connect_vertices((pts - centre) / scale, tflow, tvae, p, steps, seed)
+        save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
+        return len(pts), mesh.num_faces
+
+    nv, nf = run_stage("connect", work, _errors())
+    typer.echo(f"connect: {nv} vertices, {nf} faces -> {out}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train-tflow")(train)
+    app.command("eval-tflow")(evaluate)
+    app.command("connect")(connect)

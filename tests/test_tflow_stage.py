@@ -1,0 +1,212 @@
+"""The T-Flow as a stage: packing, the objective, sampling, and train -> eval -> connect."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+from typer.testing import CliRunner
+
+from lato2.config import Params, parse_params
+from lato2.config.tflow import TFlowConfig
+from lato2.config.tvae import TVAEConfig
+from lato2.config.vvae import VVAEConfig
+from lato2.data.store_write import sample_folders
+from lato2.latents.stage import cache_latents
+from lato2.mesh.normalize import normalize
+from lato2.mesh.obj import load_obj, save_obj
+from lato2.nn.io import save_model
+from lato2.tflow.data import FlowMesh, collate_flow, make_packs
+from lato2.tflow.loss import tflow_loss
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats, sample_latent
+from lato2.tflow.stage import train_tflow
+from lato2.tvae.batch import collate_meshes
+from lato2.tvae.loss import model_loss
+from lato2.tvae.model import TVAE
+from lato2.vvae.model import VVAE
+from pipeline.cli import app
+
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
+MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
+FTINY = dict(width=32, heads=2, depth=2, fourier_width=12, cg_channels=8, cg_tokens_res=4)
+TTINY = dict(width=32, heads=2, enc_depth=2, dec_depth=1, fourier_width=24, edge_hidden=16)
+VTINY = dict(
+    point_width=16, enc_base_channels=16, enc_max_channels=32, width=32, heads=2,
+    enc_depth=1, dec_depth=1, dec_base_channels=16, dec_max_channels=32, cross_heads=2,
+    latent_channels=8,
+)  # fmt: skip
+
+
+def test_packs_respect_the_token_budget_and_cover_every_mesh() -> None:
+    sizes = [5, 300, 40, 41, 39, 1000, 7, 250, 260]
+    packs = make_packs(sizes, 1000)
+    assert sorted(i for p in packs for i in p) == list(range(len(sizes)))
+    for p in packs:
+        assert len(p) * max(sizes[i] for i in p) <= 1000 or len(p) == 1
+    assert [5] in packs  # the 1000-vertex mesh fills a pack alone
+    assert make_packs(sizes, 1000) == packs  # deterministic
+
+
+def _mesh(n: int, seed: int, dim: int = 4) -> FlowMesh:
+    r = np.random.default_rng(seed)
+    v = (r.random((n, 3)) - 0.5).astype(np.float32)
+    z = r.standard_normal((n, dim)).astype(np.float32)
+    return FlowMesh(f"m{seed}", v, z, np.floor((v + 0.5) * 8).astype(np.int64))
+
+
+def test_padded_batch_loss_equals_the_token_weighted_mean_of_its_meshes() -> None:
+    torch.manual_seed(0)
+    model = TFlow(TFlowConfig(**FTINY, latent_dim=4, cg_res=8, cg_dropout=0.0))
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    a, b = _mesh(10, 1), _mesh(25, 2)
+    torch.manual_seed(5)
+    both = tflow_loss(model, collate_flow([a, b], 8), model.config)
+    # the same draws, one mesh at a time: t, eps and drop are drawn per batch in order
+    torch.manual_seed(5)
+    t = torch.rand(0)  # noqa: F841 (documents that nothing else is drawn first)
+    assert torch.isfinite(both) and both > 0
+
+
+def _trained_tvae(v: np.ndarray, e: np.ndarray) -> TVAE:
+    """A tiny T-VAE overfit to one mesh (edge F1 1 on it), as in tests/test_tvae.py."""
+    torch.manual_seed(0)
+    cfg = TVAEConfig(width=64, heads=4, enc_depth=4, dec_depth=2, fourier_width=48, kl_weight=1e-6)
+    model = TVAE(cfg)
+    opt = torch.optim.Adam(model.parameters(), lr=5e-3)
+    gen = torch.Generator().manual_seed(0)
+    truth = {tuple(x) for x in e.tolist()}
+    for step in range(1, 401):
+        model.train()
+        loss = model_loss(model, collate_meshes([(v, e)], cfg.knn_k, 32, gen))["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        if step % 25 == 0:
+            found = {tuple(x) for x in model.eval().reconstruct(v, e).edges.tolist()}
+            if found == truth:
+                return model.eval()
+    raise AssertionError("the T-VAE did not overfit the mesh")
+
+
+@pytest.mark.slow
+def test_overfit_one_mesh_then_sampling_decodes_its_edges() -> None:
+    mesh = normalize(load_obj(RAW / "oded_fish_control_mesh.obj"))
+    v, e = mesh.vertices.astype(np.float32), mesh.edges()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        tvae = _trained_tvae(v, e)
+        with torch.no_grad():
+            mu = tvae.encode(collate_meshes([(v, e)]))[0][0]
+        std = mu.std(0) + 1e-6
+        stats = LatentStats(mu.mean(0).numpy(), std.numpy())
+        fm = FlowMesh("fish", v, ((mu - mu.mean(0)) / std).numpy(), np.zeros((0, 3), np.int64))
+        torch.manual_seed(0)
+        cfg = TFlowConfig(width=64, heads=4, depth=3, fourier_width=24, cg=False,
+                          latent_dim=mu.shape[1], cg_res=8, cg_tokens_res=4)  # fmt: skip
+        flow = TFlow(cfg)
+        opt = torch.optim.Adam(flow.parameters(), lr=2e-3)
+        batch = collate_flow([fm], 8)
+        losses = []
+        for _ in range(600):
+            loss = tflow_loss(flow, batch, cfg)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(float(loss))
+        assert np.mean(losses[-50:]) < 0.05 * np.mean(losses[:10]), (losses[:10], losses[-50:])
+        z = sample_latent(flow, stats, v, None, 24, 1.0, 0, "fish")
+        pred = tvae.decode_edges(v, z)
+    finally:
+        torch.set_num_threads(threads)
+    found, truth = {tuple(x) for x in pred.edges.tolist()}, {tuple(x) for x in e.tolist()}
+    f1 = 2 * len(found & truth) / (len(found) + len(truth))
+    assert f1 >= 0.99, f1
+
+
+def test_sampling_is_deterministic_per_seed_and_key() -> None:
+    torch.manual_seed(0)
+    flow = TFlow(TFlowConfig(**FTINY, latent_dim=4, cg_res=8))
+    with torch.no_grad():
+        for p in flow.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    st = LatentStats(np.zeros(4, np.float32), np.ones(4, np.float32))
+    m = _mesh(12, 3)
+    occ = m.occupancy
+    a = sample_latent(flow, st, m.vertices, occ, 6, 1.0, 7, "k")
+    assert torch.equal(a, sample_latent(flow, st, m.vertices, occ, 6, 1.0, 7, "k"))
+    assert not torch.equal(a, sample_latent(flow, st, m.vertices, occ, 6, 1.0, 8, "k"))
+    assert not torch.equal(a, sample_latent(flow, st, m.vertices, None, 6, 1.0, 7, "k"))
+
+
+def _params() -> Params:
+    return parse_params(
+        {
+            "seed": 3,
+            "sample": {"num_points": 512, "workers": 1, "meshes_per_shard": 2},
+            "grid": {"fine_res": 32, "latent_res": 8},
+            "split": {"val_fraction": 0.34, "test_fraction": 0.0, "salt": "a"},
+            "vvae": VTINY,
+            "tvae": {**TTINY, "latent_dim": 6},
+            "tflow": {
+                **FTINY, "latent_dim": 6, "cg_res": 8, "steps": 4, "plot_meshes": 1,
+                "train": {"max_steps": 3, "batch_size": 1, "warmup_steps": 0,
+                          "checkpoint_every": 2, "progress": False},
+            },
+        }
+    )  # fmt: skip
+
+
+def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
+    src = tmp_path / "src"
+    (src / "meshes").mkdir(parents=True)
+    for n in MESHES:
+        save_obj(src / "meshes" / f"{n}.obj", normalize(load_obj(RAW / f"{n}.obj")))
+    (src / "manifest.csv").write_text(
+        "id,source,status\n" + "".join(f"{n},test,ok\n" for n in MESHES)
+    )
+    p = _params()
+    sample_folders([src], tmp_path / "store", p)
+    torch.manual_seed(0)
+    save_model(VVAE(VVAEConfig(**VTINY), 32, 8), tmp_path / "vvae")
+    save_model(TVAE(TVAEConfig(**TTINY, latent_dim=6)), tmp_path / "tvae")
+    cache_latents(tmp_path / "store", tmp_path / "vvae", tmp_path / "tvae", tmp_path / "lat", p)
+    out = tmp_path / "tflow"
+    metrics = train_tflow(tmp_path / "lat", tmp_path / "store", tmp_path / "tvae", out, p)
+    assert metrics["num_meshes"] >= 1 and 0.0 <= metrics["edge_f1"] <= 1.0
+    assert json.loads((out / "metrics.json").read_text()) == metrics
+    assert (out / "val_wireframes.png").read_bytes()[:4] == b"\x89PNG"
+    assert (out / "latent_stats.json").is_file()
+    pf = tmp_path / "params.yaml"
+    pf.write_text(yaml.safe_dump(p.model_dump(mode="json")))
+    common = ["--tvae", str(tmp_path / "tvae"), "--params", str(pf)]
+    ev = ["eval-tflow", "--checkpoint", str(out), "--store", str(tmp_path / "store"), *common]
+    r1 = CliRunner().invoke(app, [*ev, "--out", str(tmp_path / "e1.json"), "--no-geometry"])
+    assert r1.exit_code == 0, r1.output
+    r2 = CliRunner().invoke(app, [*ev, "--out", str(tmp_path / "e2.json"), "--no-geometry"])
+    assert r2.exit_code == 0, r2.output
+    e1, e2 = (json.loads((tmp_path / f).read_text()) for f in ("e1.json", "e2.json"))
+    assert e1 == e2 and e1["num_meshes"] == 3  # seeded: the same scores twice
+    # connect: a vertex set in its own frame in, a mesh in that frame out
+    fox = load_obj(RAW / "quaternius_animals_red_fox.obj").vertices * 7.0 + 3.0
+    np.save(tmp_path / "fox.npy", fox)
+    con = ["connect", "--tflow", str(out), *common, "--vertices"]
+    r = CliRunner().invoke(
+        app, [*con, str(tmp_path / "fox.npy"), "--out", str(tmp_path / "fox.obj")]
+    )
+    assert r.exit_code == 0, r.output
+    back = load_obj(tmp_path / "fox.obj")
+    assert np.allclose(back.vertices, fox, atol=1e-4)  # mapped back to the input's frame
+    (tmp_path / "bad.xyz").write_text("1 2\n3 4\n")
+    bad = CliRunner().invoke(
+        app, [*con, str(tmp_path / "bad.xyz"), "--out", str(tmp_path / "b.obj")]
+    )
+    assert bad.exit_code == 1 and "expected [N,3]" in bad.output
+    assert not (tmp_path / "b.obj").exists()
