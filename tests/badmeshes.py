@@ -26,6 +26,25 @@ def cube_obj(scale: float = 1.0, shift: float = 0.0) -> str:
     return obj_text(CUBE_VERTS * scale + shift, CUBE_QUADS)
 
 
+def cut_cube_obj() -> str:
+    """The cube's OBJ cut off in the middle of its last face line (line 14: ``f 2 6``)."""
+    text = cube_obj()
+    assert text.endswith("f 2 6 8 4\n")
+    return text[: -len(" 8 4\n")]
+
+
+def ascii_ply_cube(polygons: list[list[int]]) -> bytes:
+    """An ascii PLY of the cube's vertices with ``polygons`` (the header declares them all)."""
+    head = (
+        f"ply\nformat ascii 1.0\nelement vertex {len(CUBE_VERTS)}\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        f"element face {len(polygons)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
+    body = [" ".join(repr(c) for c in v) for v in CUBE_VERTS.tolist()]
+    body += [f"{len(p)} " + " ".join(map(str, p)) for p in polygons]
+    return (head + "\n".join(body) + "\n").encode()
+
+
 def box_glb() -> bytes:
     import trimesh
 
@@ -80,6 +99,11 @@ def write_bad_corpus(folder: Path) -> dict[str, str]:
         "truncated_binary.ply": (_truncated_binary_ply(), "load_error"),
         "binary_nul.obj": (b"v 0 0 0\x00\x01\x02garbage", "load_error"),
         "bad.off": (b"OFF\n3 1\n0 0 0\n", "load_error"),
+        # cut off inside the last line: a face with 2 of its 4 corners must not pass as ok
+        "cut_face.obj": (cut_cube_obj().encode(), "load_error"),
+        "short_face.off": (b"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n2 0 1\n", "load_error"),
+        "short_face.ply": (ascii_ply_cube(CUBE_QUADS[:5] + [[1, 5]]), "load_error"),
+        "truncated_ascii.ply": (ascii_ply_cube(CUBE_QUADS)[:-6], "load_error"),
     }
     for name, (data, _) in files.items():
         (folder / name).write_bytes(data)

@@ -26,7 +26,7 @@ from lato2.mesh.ingest import (
     shard_manifest_name,
 )
 from lato2.mesh.obj import load_obj
-from tests.badmeshes import write_bad_corpus, write_big_obj, write_good_corpus
+from tests.badmeshes import cut_cube_obj, write_bad_corpus, write_big_obj, write_good_corpus
 
 RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 LENIENT = IngestConfig(max_reject_fraction=1.0, workers=2)
@@ -71,6 +71,24 @@ def test_bad_inputs_are_recorded_not_fatal(mixed, tmp_path: Path) -> None:
     meshes = sorted(p.stem for p in (tmp_path / "meshes").iterdir())
     assert meshes == sorted(r["id"] for r in rows.values() if r["status"] == "ok")
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
+
+
+def test_truncated_obj_is_a_load_error_row_naming_the_line(tmp_path: Path) -> None:
+    """A file cut off inside its last line (``f 2 6``) once entered the set as ok with a
+    face missing; now it is a rejection row that says where, and the rest still ingest."""
+    src = tmp_path / "src"
+    names = write_good_corpus(src, count=4)
+    (src / "cut.obj").write_text(cut_cube_obj())
+    summary = ingest_folder(src, tmp_path / "out", LENIENT)
+    rows = _rows(tmp_path / "out")
+    assert rows["cut.obj"]["status"] == (
+        "load_error: line 14: face has 2 vertex indices, a face needs at least 3 (truncated file?)"
+    )
+    assert rows["cut.obj"]["num_faces"] == ""  # no count claims a mesh that was not read
+    assert [rows[n]["status"] for n in names] == ["ok"] * len(names)
+    meshes = {p.name for p in (tmp_path / "out" / "meshes").iterdir()}
+    assert meshes == {f"{rows[n]['id']}.obj" for n in names}
+    assert summary["rejected"] == {"load_error": 1} and summary["num_ok"] == len(names)
 
 
 def test_oversize_file_rejected(tmp_path: Path) -> None:

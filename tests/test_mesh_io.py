@@ -11,7 +11,7 @@ import trimesh
 from lato2.mesh.io import load_mesh, parse_off, parse_ply
 from lato2.mesh.obj import MeshFormatError
 from lato2.mesh.polymesh import PolyMesh
-from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
+from tests.badmeshes import CUBE_QUADS, CUBE_VERTS, ascii_ply_cube, cube_obj, cut_cube_obj
 
 PENTA = [[0, 1, 2, 3, 4]]
 
@@ -48,6 +48,49 @@ def test_obj_quads_ngons_negative_indices(tmp_path: Path) -> None:
     assert m.face_size.tolist() == [4, 5, 3]
     assert [p.tolist() for p in m.polygons()] == [[0, 1, 2, 3], [0, 1, 2, 4, 3], [0, 1, 2]]
     assert m.counts() == {"num_tri": 1, "num_quad": 1, "num_ngon": 1}
+
+
+def test_obj_record_that_would_lose_data_is_an_error_naming_the_line(tmp_path: Path) -> None:
+    assert load_mesh_text(tmp_path, cube_obj()).num_faces == 6
+    # cut off inside the last line: dropping "f 2 6" would leave a cube with a hole, as ok
+    with pytest.raises(MeshFormatError, match=r"^line 14: face has 2 vertex indices"):
+        load_mesh_text(tmp_path, cut_cube_obj())
+    lines = cube_obj().splitlines()
+    for bad, lineno in (("f", 10), ("f 1", 12), ("v 1 2", 3), ("f 1 2 0", 9), ("f 1 2 99", 11)):
+        text = "\n".join(lines[: lineno - 1] + [bad] + lines[lineno:]) + "\n"
+        with pytest.raises(MeshFormatError, match=rf"^line {lineno}: "):
+            load_mesh_text(tmp_path, text)
+
+
+def load_mesh_text(folder: Path, text: str) -> PolyMesh:
+    (folder / "m.obj").write_text(text)
+    return load_mesh(folder / "m.obj")
+
+
+def test_off_short_records_are_errors_naming_the_line() -> None:
+    head, tri = "OFF\n# c\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n", "3 0 1 2\n"
+    assert parse_off(f"{head}{tri}{tri}".encode()).num_faces == 2
+    with pytest.raises(MeshFormatError, match=r"OFF line 8: face has 2 vertex indices"):
+        parse_off(f"{head}{tri}2 0 1\n".encode())
+    with pytest.raises(MeshFormatError, match=r"OFF line 8: face declares 3 indices but has 2"):
+        parse_off(f"{head}{tri}3 0 1\n".encode())  # cut off inside the last line
+    with pytest.raises(MeshFormatError, match=r"OFF line 5: vertex needs 3 coordinates"):
+        parse_off(f"{head.replace('1 0 0', '1 0')}{tri}{tri}".encode())
+    with pytest.raises(MeshFormatError, match=r"truncated: the header declares 3 vertices"):
+        parse_off(f"{head}{tri}".encode())  # the second face is missing
+
+
+def test_ply_short_or_cut_faces_are_errors() -> None:
+    assert [p.tolist() for p in parse_ply(ascii_ply_cube(CUBE_QUADS)).polygons()] == CUBE_QUADS
+    with pytest.raises(MeshFormatError, match=r"PLY face 5 has 2 vertex indices"):
+        parse_ply(ascii_ply_cube(CUBE_QUADS[:5] + [[1, 5]]))
+    with pytest.raises(MeshFormatError, match=r"'face' is truncated or malformed at record 5"):
+        parse_ply(ascii_ply_cube(CUBE_QUADS)[: -len(" 5 7 3\n")])
+    with pytest.raises(MeshFormatError, match=r"'vertex' is truncated or malformed at record 7"):
+        data = ascii_ply_cube([])
+        parse_ply(data[: data.rindex(b"\n", 0, -1)])  # the last vertex line is gone
+    with pytest.raises(MeshFormatError, match=r"PLY face 6 has 2 vertex indices"):
+        parse_ply(_binary_ply("<", [*CUBE_QUADS, [0, 1]]))
 
 
 def test_off_polygons_and_header_variants() -> None:

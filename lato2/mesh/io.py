@@ -41,11 +41,14 @@ _FACE_LISTS = ("vertex_indices", "vertex_index")
 
 def _polys_from_lists(vertices: np.ndarray, polys: list[np.ndarray], what: str) -> PolyMesh:
     """Shared tail of the OFF/PLY readers: bounds-check indices, then build the mesh."""
-    polys = [p for p in polys if len(p) >= 3]
     nv = len(vertices)
-    for p in polys:
+    for i, p in enumerate(polys):
+        if len(p) < 3:  # dropping it would hide a lost face
+            raise MeshFormatError(
+                f"{what} face {i} has {len(p)} vertex indices, a face needs at least 3"
+            )
         if p.min() < 0 or p.max() >= nv:
-            raise MeshFormatError(f"{what} face refers to a missing vertex")
+            raise MeshFormatError(f"{what} face {i} refers to a missing vertex")
     return PolyMesh.from_polygons(vertices, polys)
 
 
@@ -56,27 +59,39 @@ def parse_off(data: bytes) -> PolyMesh:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise MeshFormatError("OFF is not ASCII text (binary OFF is not supported)") from exc
-    lines = [ln.split("#", 1)[0].strip() for ln in text.splitlines()]
-    lines = [ln for ln in lines if ln]
-    magic, _, counts = lines[0].partition(" ") if lines else ("", "", "")
+    # (line number, content) of the non-blank lines, so errors can name the line
+    lines = [(n, ln.split("#", 1)[0].strip()) for n, ln in enumerate(text.splitlines(), 1)]
+    lines = [(n, ln) for n, ln in lines if ln]
+    magic, _, counts = lines[0][1].partition(" ") if lines else ("", "", "")
     if magic not in ("OFF", "COFF", "NOFF", "CNOFF", "NCOFF", "STOFF", "STCOFF"):
         raise MeshFormatError(f"OFF header missing or unsupported ({magic[:16]!r})")
-    rest = ([counts.strip()] if counts.strip() else []) + lines[1:]
+    rest = ([(lines[0][0], counts.strip())] if counts.strip() else []) + lines[1:]
+    lineno = rest[0][0] if rest else 1
     try:
-        nv, nf = (int(t) for t in rest[0].split()[:2])
+        nv, nf = (int(t) for t in rest[0][1].split()[:2])
         if nv < 0 or nf < 0 or len(rest) < 1 + nv + nf:
-            raise MeshFormatError("OFF is truncated (fewer lines than the header declares)")
-        verts = np.array([[float(t) for t in ln.split()[:3]] for ln in rest[1 : 1 + nv]])
+            raise MeshFormatError(
+                f"truncated: the header declares {nv} vertices and {nf} faces, "
+                f"the file holds {max(len(rest) - 1, 0)} non-blank lines after it"
+            )
+        verts = []
+        for lineno, ln in rest[1 : 1 + nv]:  # noqa: B007 - the except names it
+            xyz = ln.split()[:3]
+            if len(xyz) < 3:
+                raise MeshFormatError(f"vertex needs 3 coordinates, got {len(xyz)}")
+            verts.append([float(t) for t in xyz])
         polys = []
-        for ln in rest[1 + nv : 1 + nv + nf]:
+        for lineno, ln in rest[1 + nv : 1 + nv + nf]:  # noqa: B007 - the except names it
             tok = ln.split()
             k = int(tok[0])
             if len(tok) < 1 + k:
-                raise MeshFormatError("OFF face has fewer indices than its count")
+                raise MeshFormatError(f"face declares {k} indices but has {len(tok) - 1}")
+            if k < 3:
+                raise MeshFormatError(f"face has {k} vertex indices, a face needs at least 3")
             polys.append(np.array(tok[1 : 1 + k], dtype=np.int64))
     except (ValueError, IndexError) as exc:
-        raise MeshFormatError(f"OFF parse error: {exc}") from exc
-    return _polys_from_lists(verts.reshape(-1, 3), polys, "OFF")
+        raise MeshFormatError(f"OFF line {lineno}: {exc}") from exc
+    return _polys_from_lists(np.asarray(verts, np.float64).reshape(-1, 3), polys, "OFF")
 
 
 # ---------------------------------------------------------------------------------------- PLY
@@ -180,8 +195,9 @@ def _read_ascii_element(
     tokens: list[str], pos: int, el: _PlyElement
 ) -> tuple[dict[str, np.ndarray | list[np.ndarray]], int]:
     out: dict[str, list] = {p.name: [] for p in el.props}
+    i = 0
     try:
-        for _ in range(el.count):
+        for i in range(el.count):  # noqa: B007 - the except names it
             for p in el.props:
                 if p.count_dtype:
                     k = int(tokens[pos])
@@ -193,7 +209,9 @@ def _read_ascii_element(
                     out[p.name].append(float(tokens[pos]))
                     pos += 1
     except (IndexError, ValueError) as exc:
-        raise MeshFormatError(f"PLY element {el.name!r} is truncated or malformed") from exc
+        raise MeshFormatError(
+            f"PLY element {el.name!r} is truncated or malformed at record {i} of {el.count}"
+        ) from exc
     return out, pos
 
 

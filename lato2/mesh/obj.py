@@ -26,8 +26,12 @@ def _index(tok: str, nverts: int) -> int:
 
 
 def parse_obj(text: str) -> PolyMesh:
+    """Vertices and polygons of OBJ ``text``. A record that would lose data (a vertex with
+    fewer than 3 coordinates, a face with fewer than 3 corners, as a file cut off inside its
+    last line leaves it) is a :class:`MeshFormatError` naming the line, never a silent drop."""
     verts: list[list[float]] = []
     polys: list[list[int]] = []
+    face_lines: list[int] = []
     for lineno, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -37,20 +41,23 @@ def parse_obj(text: str) -> PolyMesh:
             if head == "v":
                 xyz = rest.split()
                 if len(xyz) < 3:
-                    raise MeshFormatError(f"line {lineno}: vertex needs 3 coordinates")
+                    raise MeshFormatError(f"vertex needs 3 coordinates, got {len(xyz)}")
                 verts.append([float(xyz[0]), float(xyz[1]), float(xyz[2])])
             elif head == "f":
                 idx = [_index(t, len(verts)) for t in rest.split()]
-                if len(idx) >= 3:
-                    polys.append(idx)
-        except MeshFormatError:
-            raise
-        except ValueError as exc:  # int()/float() on garbage
+                if len(idx) < 3:
+                    raise MeshFormatError(
+                        f"face has {len(idx)} vertex indices, a face needs at least 3 "
+                        "(truncated file?)"
+                    )
+                polys.append(idx)
+                face_lines.append(lineno)
+        except ValueError as exc:  # MeshFormatError, or int()/float() on garbage
             raise MeshFormatError(f"line {lineno}: {exc}") from exc
     v = np.asarray(verts, dtype=np.float64).reshape(-1, 3)
-    for p in polys:
+    for p, lineno in zip(polys, face_lines, strict=True):
         if min(p) < 0 or max(p) >= len(v):
-            raise MeshFormatError("OBJ face refers to a missing vertex")
+            raise MeshFormatError(f"line {lineno}: OBJ face refers to a missing vertex")
     return PolyMesh.from_polygons(v, polys)
 
 
