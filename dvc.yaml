@@ -15,6 +15,7 @@ stages:
     outs:
       - build/ingest/meshes
       - build/ingest/manifest.csv
+      - build/ingest/report.json
     metrics:
       - build/ingest/summary.json
 
@@ -33,6 +34,7 @@ stages:
       - build/synth/meshes
       - build/synth/manifest.csv
       - build/synth/preview.png
+      - build/synth/report.json
     metrics:
       - build/synth/summary.json
 
@@ -61,6 +63,7 @@ stages:
       - build/samples/shards
       - build/samples/index.json
       - build/samples/manifest.csv
+      - build/samples/report.json
     metrics:
       - build/samples/summary.json
 

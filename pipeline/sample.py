@@ -21,8 +21,8 @@ DEFAULT_SRCS = [Path("build/ingest"), Path("build/synth")]
 def _echo_summary(out: Path, summary: dict) -> None:
     split = ", ".join(f"{k} {v}" for k, v in summary["split"].items())
     typer.echo(
-        f"sample: {summary['meshes']} meshes ({summary['rejected']} rejected), "
-        f"{summary['points']} points, mean collisions {summary['mean_collisions']:.2f}, "
+        f"sample: {summary['num_meshes']} meshes ({summary['num_rejected']} rejected), "
+        f"{summary['num_points']} points, mean collisions {summary['mean_collisions']:.2f}, "
         f"{split} -> {out}"
     )
 
@@ -49,7 +49,7 @@ def sample(
 
 
 def sample_merge(out: StoreOpt = Path("build/samples")) -> None:
-    """Write index.json, manifest.csv and summary.json from the jobs' partial indexes."""
+    """Write index.json, manifest.csv, summary.json and report.json from the partial indexes."""
     summary = run_stage("sample", lambda: merge_store(out))
     _echo_summary(out, summary)
 

@@ -18,7 +18,7 @@ def synth(out: OutOpt = Path("build/synth"), params: ParamsOpt = Path("params.ya
     p = params_or_exit(params)
     summary = synth_folder(out, p.synth, p.seed)
     typer.echo(
-        f"synth: {summary['count']} meshes in {out} "
+        f"synth: {summary['num_meshes']} meshes in {out} "
         f"(quad-dominant {summary['fraction_quad_dominant']:.0%}, "
         f"all-triangle {summary['fraction_all_triangles']:.0%})"
     )

@@ -18,6 +18,7 @@ from typer.testing import CliRunner
 import lato2.mesh.ingest as ingest_mod
 from lato2.config.ingest import IngestConfig
 from lato2.mesh.ingest import (
+    METRIC_KEYS,
     IngestError,
     discover,
     ingest_folder,
@@ -70,7 +71,13 @@ def test_bad_inputs_are_recorded_not_fatal(mixed, tmp_path: Path) -> None:
     assert summary["rejected"]["load_error"] == sum(v == "load_error" for v in expected.values())
     meshes = sorted(p.stem for p in (tmp_path / "meshes").iterdir())
     assert meshes == sorted(r["id"] for r in rows.values() if r["status"] == "ok")
-    assert json.loads((tmp_path / "summary.json").read_text()) == summary
+    assert json.loads((tmp_path / "report.json").read_text()) == summary
+    # the DVC metrics: headline counts only, so that `dvc metrics show` fits a terminal
+    metrics = json.loads((tmp_path / "summary.json").read_text())
+    assert list(metrics) == sorted(METRIC_KEYS) and len(metrics) <= 12
+    assert metrics == {k: summary[k] for k in METRIC_KEYS}
+    assert metrics["num_rejected"] == len(expected) - n_ok
+    assert metrics["total_quads"] == sum(int(rows[s]["num_quad"] or 0) for s in rows) > 0
 
 
 def test_truncated_obj_is_a_load_error_row_naming_the_line(tmp_path: Path) -> None:
@@ -89,6 +96,8 @@ def test_truncated_obj_is_a_load_error_row_naming_the_line(tmp_path: Path) -> No
     meshes = {p.name for p in (tmp_path / "out" / "meshes").iterdir()}
     assert meshes == {f"{rows[n]['id']}.obj" for n in names}
     assert summary["rejected"] == {"load_error": 1} and summary["num_ok"] == len(names)
+    report = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert report["rejected"] == {"load_error": 1}
 
 
 def test_oversize_file_rejected(tmp_path: Path) -> None:
@@ -206,6 +215,7 @@ def test_committed_raw_meshes_all_ingest(tmp_path: Path) -> None:
     assert summary["num_ok"] == len(rows) == len(discover(RAW, IngestConfig().extensions)) >= 20
     assert not any(s.endswith(".mtl") for s in rows)
     assert summary["totals"]["num_quad"] > summary["totals"]["num_tri"] / 4  # quads survive
+    assert summary["total_quads"] == summary["totals"]["num_quad"]
     for r in rows.values():
         m = load_obj(tmp_path / "meshes" / f"{r['id']}.obj")
         assert m.num_vertices == int(r["num_vertices"]) and m.num_faces == int(r["num_faces"])

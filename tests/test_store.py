@@ -19,7 +19,7 @@ from lato2.data.dataset import MeshDataset, collate
 from lato2.data.record import ARRAYS, process_mesh
 from lato2.data.sources import list_sources
 from lato2.data.split import split_of
-from lato2.data.store_index import merge_store
+from lato2.data.store_index import METRIC_KEYS, merge_store
 from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
@@ -77,7 +77,7 @@ def _files(store: Path) -> dict[str, bytes]:
 def store(srcs: list[Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("store") / "samples"
     summary = sample_folders(srcs, out, _params())
-    assert summary is not None and summary["meshes"] == 6 and summary["rejected"] == 1
+    assert summary is not None and summary["num_meshes"] == 6 and summary["num_rejected"] == 1
     return out
 
 
@@ -161,8 +161,9 @@ def test_subsample_is_deterministic_and_a_subset(store) -> None:
         ds.get(1, num_points=10_000)
 
 
-def test_manifest_records_rejections_with_a_reason(store) -> None:
+def test_manifest_records_rejections_with_a_reason(store, srcs) -> None:
     rows = {r["id"]: r for r in csv.DictReader((store / "manifest.csv").open())}
+    ok_rows = [r for r in rows.values() if r["status"] == "ok"]
     assert rows["flat"]["status"] == "rejected" and "zero surface area" in rows["flat"]["reason"]
     assert "gone" not in rows  # not ok in its source manifest: never read
     assert rows["cube"]["status"] == "ok" and rows["cube"]["num_vertices"] == "8"
@@ -173,7 +174,22 @@ def test_manifest_records_rejections_with_a_reason(store) -> None:
     index = json.loads((store / "index.json").read_text())
     assert "flat" not in index["meshes"] and "workers" not in index["params"]["sample"]
     summary = json.loads((store / "summary.json").read_text())
-    assert summary["points"] == 6 * 256 and sum(summary["split"].values()) == 6
+    assert summary["num_points"] == 6 * 256 and sum(summary["split"].values()) == 6
+    # the DVC metrics hold headline counts only (`dvc metrics show` fits a terminal) ...
+    assert list(summary) == sorted(METRIC_KEYS) and _leaves(summary) <= 12
+    # ... and report.json the rest
+    report = json.loads((store / "report.json").read_text())
+    assert summary == {k: report[k] for k in METRIC_KEYS}
+    assert report["rejected"] == {"mesh has zero surface area": 1}
+    assert report["folders"] == {srcs[0].as_posix(): 4, srcs[1].as_posix(): 2}
+    assert report["totals"]["num_points"] == 6 * 256
+    assert report["totals"]["num_vertices"] == sum(int(r["num_vertices"]) for r in ok_rows)
+    assert report["means"]["num_collisions"] == summary["mean_collisions"]
+
+
+def _leaves(d: dict) -> int:
+    """The number of columns `dvc metrics show` makes of ``d`` (nested keys flattened)."""
+    return sum(_leaves(v) if isinstance(v, dict) else 1 for v in d.values())
 
 
 def test_split_depends_on_the_id_only() -> None:

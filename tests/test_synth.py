@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from lato2.mesh.polymesh import PolyMesh
 from lato2.synth import checks, deform, primitives
 from lato2.synth.generate import make_mesh, synth_folder
 from lato2.synth.subdivide import midpoint_split, quad_split, quad_split_count, triangulate
-from lato2.synth.summary import parse_recipe
+from lato2.synth.summary import METRIC_KEYS, parse_recipe
 from pipeline.cli import app
 
 CLOSED = {
@@ -203,15 +204,22 @@ def test_synth_folder_is_byte_identical_for_any_worker_count(tmp_path: Path) -> 
         cfg = SynthConfig(count=6, workers=workers, preview_count=3)
         out = tmp_path / f"w{workers}"
         summary = synth_folder(out, cfg, seed=5)
-        assert summary["count"] == 6
+        assert summary["num_meshes"] == 6
         outs[workers] = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     assert outs[1] == outs[2]
     names = sorted(str(p) for p in outs[1])
     assert names == sorted(
-        ["manifest.csv", "preview.png", "summary.json"]
+        ["manifest.csv", "preview.png", "report.json", "summary.json"]
         + [f"meshes/synth-{i:06d}.obj" for i in range(6)]
     )
     assert outs[1][Path("preview.png")].startswith(b"\x89PNG")
+    # summary.json (DVC metrics) holds headline numbers only; report.json the rest
+    metrics = json.loads(outs[1][Path("summary.json")])
+    report = json.loads(outs[1][Path("report.json")])
+    assert list(metrics) == sorted(METRIC_KEYS) and len(metrics) <= 12
+    assert metrics == {k: report[k] for k in METRIC_KEYS}
+    assert metrics["num_meshes"] == 6 and sum(report["parts_per_mesh"].values()) == 6
+    assert metrics["mean_vertices"] == report["num_vertices"]["mean"] > 0
 
 
 def test_manifest_matches_the_written_meshes(tmp_path: Path) -> None:

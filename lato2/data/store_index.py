@@ -1,4 +1,6 @@
-"""The store's tables: per-job partial indexes, and the merged index.json/manifest.csv/summary.json.
+"""The store's tables: per-job partial indexes, and the merged index.json, manifest.csv,
+summary.json (DVC metrics: headline counts) and report.json (per-reason, per-folder and
+per-statistic detail).
 
 A sampling job (one of ``--shard-count``) writes ``index.part-<i>.json`` with one row per mesh
 it processed; merging checks that the parts belong to one run and form a complete set, so a
@@ -41,6 +43,15 @@ COLUMNS: tuple[str, ...] = (
     "local",
 ) + STAT_COLUMNS
 CONSISTENT_KEYS: tuple[str, ...] = ("format", "params", "num_shards", "shard_count", "inputs")
+# summary.json (DVC metrics): headline counts only ("split" is one count per split)
+METRIC_KEYS: tuple[str, ...] = (
+    "num_meshes",
+    "num_rejected",
+    "num_points",
+    "mean_vertices",
+    "mean_collisions",
+    "split",
+)
 
 
 def part_path(store: Path, shard_index: int) -> Path:
@@ -80,22 +91,46 @@ def _manifest_csv(rows: Sequence[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
+def _reason_kind(reason: str) -> str:
+    """``"unreadable mesh: ..."`` -> ``"unreadable mesh"``; drops the per-mesh detail."""
+    return reason.split(":", 1)[0].split(" (", 1)[0].strip() or "unknown"
+
+
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Metrics for dvc: mesh/point counts, mean collisions and vertices, split counts."""
+    """report.json: mesh/point counts, split and folder counts, rejection reasons, and the
+    total and mean over ok meshes of every statistic. It holds every key of :func:`metrics`."""
     ok = [r for r in rows if r["status"] == "ok"]
     mean = (lambda k: sum(r[k] for r in ok) / len(ok)) if ok else (lambda k: 0.0)
+    reasons: dict[str, int] = {}
+    for r in rows:
+        if r["status"] != "ok":
+            kind = _reason_kind(str(r["reason"]))
+            reasons[kind] = reasons.get(kind, 0) + 1
+    folders: dict[str, int] = {}
+    for r in ok:
+        folders[r["folder"]] = folders.get(r["folder"], 0) + 1
     return {
-        "meshes": len(ok),
-        "rejected": len(rows) - len(ok),
-        "points": sum(r["num_points"] for r in ok),
+        "num_meshes": len(ok),
+        "num_rejected": len(rows) - len(ok),
+        "num_points": sum(r["num_points"] for r in ok),
         "mean_collisions": mean("num_collisions"),
         "mean_vertices": mean("num_vertices"),
         "split": {s: sum(r["split"] == s for r in ok) for s in SPLITS},
+        "rejected": reasons,
+        "folders": folders,
+        "totals": {k: sum(r[k] for r in ok) for k in STAT_COLUMNS},
+        "means": {k: mean(k) for k in STAT_COLUMNS},
     }
 
 
+def metrics(report: dict[str, Any]) -> dict[str, Any]:
+    """summary.json, the stage's DVC metrics: the headline counts of ``report``."""
+    return {k: report[k] for k in METRIC_KEYS}
+
+
 def finalize(store: Path, parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Write index.json, manifest.csv and summary.json of ``store``; returns the summary."""
+    """Write index.json, manifest.csv, summary.json and report.json of ``store``; returns the
+    report (:func:`summarize`)."""
     rows = sorted((r for p in parts for r in p["rows"]), key=lambda r: r["id"])
     meshes = {
         r["id"]: {"shard": r["shard"], "local": r["local"], "split": r["split"]}
@@ -112,7 +147,8 @@ def finalize(store: Path, parts: Sequence[dict[str, Any]]) -> dict[str, Any]:
     summary = summarize(rows)
     write_json(store / "index.json", index)
     write_text(store / "manifest.csv", _manifest_csv(rows))
-    write_json(store / "summary.json", summary)
+    write_json(store / "report.json", summary)
+    write_json(store / "summary.json", metrics(summary))
     return summary
 
 

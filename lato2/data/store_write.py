@@ -10,7 +10,8 @@ Layout of ``STORE/``:
   Arrays are written with the sharding codec (one file per array) around zstd chunks; point
   arrays are chunked one mesh per chunk, so reading a mesh touches one chunk.
 - ``index.json`` (id -> shard, local index, split; the params used), ``manifest.csv`` (one
-  row per input mesh, rejected ones with a reason), ``summary.json`` (dvc metrics).
+  row per input mesh, rejected ones with a reason), ``summary.json`` (dvc metrics: headline
+  counts), ``report.json`` (rejection reasons, per-folder counts, statistics' totals/means).
 
 Unsharded, the whole store is built in a temporary directory and renamed into place. With
 ``shard=(i, n)`` job i writes the shards k with k % n == i, each atomically, plus
@@ -128,7 +129,7 @@ def sample_folders(
 ) -> dict[str, Any] | None:
     """Sample the ok meshes of ``srcs`` into the store ``out``.
 
-    Unsharded (``shard=None``) returns the summary. With ``shard=(i, n)`` this job writes its
+    Unsharded (``shard=None``) returns the report (``store_index.summarize``). With ``shard=(i, n)`` this job writes its
     shards and partial index only and returns None; run ``merge_store`` once all are done.
     """
     out = Path(out)

@@ -5,7 +5,9 @@ Layout of OUT:
 - ``manifest.csv``: one row per input file, sorted by source; ``status`` is ``ok`` or a
   short rejection reason. Sharded runs write ``manifest.shard-IIIII-of-NNNNN.csv`` instead,
   and :func:`merge_shards` joins them.
-- ``summary.json``: deterministic counts (no timings), so DVC metrics diff cleanly.
+- ``summary.json``: the DVC metrics, a few headline counts (:data:`METRIC_KEYS`); and
+  ``report.json``: the full deterministic report (rejection reasons, polygon totals,
+  params). No timings in either, so both diff cleanly.
 
 Each mesh is processed in its own forked process: a segfault or hang inside pymeshlab or
 trimesh becomes a ``worker_crash`` / ``timeout`` row instead of killing the stage.
@@ -28,6 +30,7 @@ from lato2.mesh.manifest import (
     MANIFEST,
     MANIFEST_COLUMNS,
     MESHES,
+    REPORT,
     SUMMARY,
     read_manifest,
 )
@@ -43,6 +46,14 @@ _MAX_ID = 160
 _MAX_STATUS = 160
 
 Row = dict[str, str]
+# summary.json (DVC metrics): headline counts only; the rest goes to report.json
+METRIC_KEYS: tuple[str, ...] = (
+    "num_inputs",
+    "num_ok",
+    "num_rejected",
+    "total_faces",
+    "total_quads",
+)
 
 
 class IngestError(RuntimeError):
@@ -222,7 +233,8 @@ def shard_manifest_name(index: int, count: int) -> str:
 
 
 def summarize(rows: Sequence[Row], cfg: IngestConfig) -> dict:
-    """Deterministic metrics for summary.json: counts only, no timings."""
+    """The deterministic report (report.json): counts only, no timings. It also holds every
+    key of :func:`metrics`."""
     ok = [r for r in rows if r["status"] == "ok"]
     reasons = Counter(r["status"].split(":", 1)[0] for r in rows if r["status"] != "ok")
     totals = {
@@ -239,17 +251,26 @@ def summarize(rows: Sequence[Row], cfg: IngestConfig) -> dict:
         "rejected": dict(sorted(reasons.items())),
         "totals": totals,
         "params": cfg.model_dump(mode="json", exclude={"workers"}),  # not the output's
+        "total_faces": totals["num_faces"],
+        "total_quads": totals["num_quad"],
     }
 
 
+def metrics(report: dict) -> dict:
+    """summary.json, the stage's DVC metrics: the headline counts of ``report``."""
+    return {k: report[k] for k in METRIC_KEYS}
+
+
 def _finalize(out: Path, rows: list[Row], cfg: IngestConfig) -> dict:
-    """Write manifest.csv + summary.json, drop stale meshes, then enforce the reject limit."""
+    """Write manifest.csv, summary.json and report.json, drop stale meshes, then enforce the
+    reject limit. Returns the report."""
     sources = [r["source"] for r in rows]
     if len(set(sources)) != len(sources):
         raise IngestError("the same source appears in more than one manifest row")
     write_text(out / MANIFEST, format_manifest(rows))
     summary = summarize(rows, cfg)
-    write_json(out / SUMMARY, summary)
+    write_json(out / REPORT, summary)
+    write_json(out / SUMMARY, metrics(summary))
     keep = {f"{r['id']}.obj" for r in rows if r["status"] == "ok"}
     mesh_dir = out / MESHES
     mesh_dir.mkdir(parents=True, exist_ok=True)
@@ -282,8 +303,9 @@ def ingest_folder(
 ) -> dict:
     """Ingest every mesh under ``src`` (or shard ``shard_index`` of ``shard_count``).
 
-    Returns the summary. Unsharded, it also writes manifest.csv and summary.json; sharded,
-    it writes this shard's manifest only and :func:`merge_shards` finishes the job.
+    Returns the report (:func:`summarize`). Unsharded, it also writes manifest.csv,
+    summary.json and report.json; sharded, it writes this shard's manifest only and
+    :func:`merge_shards` finishes the job.
     """
     src, out = Path(src), Path(out)
     if shard_count < 1 or not 0 <= shard_index < shard_count:
@@ -307,7 +329,7 @@ def ingest_folder(
 
 
 def merge_shards(out: str | Path, cfg: IngestConfig) -> dict:
-    """Join ``manifest.shard-*-of-N.csv`` into manifest.csv + summary.json."""
+    """Join ``manifest.shard-*-of-N.csv`` into manifest.csv + summary.json + report.json."""
     out = Path(out)
     found: dict[int, set[int]] = {}
     for p in out.glob("manifest.shard-*-of-*.csv"):

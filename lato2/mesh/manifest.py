@@ -26,7 +26,8 @@ MANIFEST_COLUMNS = (
     "file_bytes",
 )
 MANIFEST = "manifest.csv"
-SUMMARY = "summary.json"
+SUMMARY = "summary.json"  # DVC metrics: a few headline counts, so `dvc metrics show` fits
+REPORT = "report.json"  # everything else (reasons, totals, params): a plain output
 MESHES = "meshes"
 
 

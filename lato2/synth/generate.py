@@ -1,8 +1,9 @@
 """The synth stage: ``count`` procedural meshes written in the same layout as ``ingest``.
 
 ``OUT/meshes/<id>.obj``, ``OUT/manifest.csv`` (``lato2.mesh.manifest.MANIFEST_COLUMNS``, so
-``read_manifest`` accepts it), ``OUT/summary.json`` and a
-wireframe ``OUT/preview.png``. Mesh i depends on (seed, i) only, so the output is
+``read_manifest`` accepts it), ``OUT/summary.json`` (DVC metrics, headline numbers),
+``OUT/report.json`` (histograms, primitive and operation counts) and a wireframe
+``OUT/preview.png``. Mesh i depends on (seed, i) only, so the output is
 byte-identical for any worker count.
 """
 
@@ -18,6 +19,7 @@ from lato2.mesh.polymesh import PolyMesh
 from lato2.synth.checks import problem
 from lato2.synth.preview import preview_png
 from lato2.synth.recipe import draw_mesh
+from lato2.synth.summary import metrics as synth_metrics
 from lato2.synth.summary import summarize
 from lato2.utils.atomic import atomic_path, write_bytes, write_json, write_text
 from lato2.utils.parallel import pmap
@@ -76,7 +78,8 @@ def _write_one(index: int, seed: int, cfg: SynthConfig, mesh_dir: Path) -> dict[
 
 
 def synth_folder(out: str | Path, cfg: SynthConfig, seed: int) -> dict[str, object]:
-    """Generate ``cfg.count`` meshes into ``out``; returns the summary written to summary.json.
+    """Generate ``cfg.count`` meshes into ``out``; returns the report written to report.json
+    (summary.json holds its headline numbers).
 
     The meshes folder is built aside and swapped in whole, so a rerun with a smaller count
     leaves no stale meshes and a killed run leaves the previous output intact.
@@ -88,7 +91,8 @@ def synth_folder(out: str | Path, cfg: SynthConfig, seed: int) -> dict[str, obje
         rows = pmap(job, list(range(cfg.count)), cfg.workers, desc="synth")
     write_text(out / "manifest.csv", format_manifest(rows))
     summary = summarize(rows, seed=seed, cfg=cfg)
-    write_json(out / "summary.json", summary)
+    write_json(out / "report.json", summary)
+    write_json(out / "summary.json", synth_metrics(summary))
     shown = rows[: cfg.preview_count]
     meshes = [load_obj(out / "meshes" / f"{r['id']}.obj") for r in shown]
     titles = [f"{r['id']} V={r['num_vertices']}\n{r['source']}" for r in shown]

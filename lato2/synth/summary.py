@@ -1,4 +1,5 @@
-"""summary.json for the synth stage: what the generated set looks like, at a glance."""
+"""The synth stage's report.json (what the generated set looks like: histograms, primitive
+and operation counts, params) and its summary.json (the DVC metrics: headline numbers)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,14 @@ from collections.abc import Sequence
 import numpy as np
 
 from lato2.config.synth import SynthConfig
+
+# summary.json (DVC metrics): a few headline numbers, so `dvc metrics show` fits a terminal
+METRIC_KEYS: tuple[str, ...] = (
+    "num_meshes",
+    "mean_vertices",
+    "fraction_quad_dominant",
+    "fraction_all_triangles",
+)
 
 
 def parse_recipe(source: str) -> tuple[list[list[str]], list[str]]:
@@ -28,7 +37,8 @@ def _histogram(v: np.ndarray) -> dict[str, int]:
 
 
 def summarize(rows: Sequence[dict[str, object]], seed: int, cfg: SynthConfig) -> dict[str, object]:
-    """Deterministic statistics of the manifest rows (no timings: the file is a DVC output)."""
+    """report.json: deterministic statistics of the manifest rows (no timings: the file is a
+    DVC output). It also holds every key of :func:`metrics`."""
     v = np.array([r["num_vertices"] for r in rows], dtype=np.int64)
     faces = np.array([r["num_faces"] for r in rows], dtype=np.float64)
     quad = np.array([r["num_quad"] for r in rows], dtype=np.float64)
@@ -58,7 +68,8 @@ def summarize(rows: Sequence[dict[str, object]], seed: int, cfg: SynthConfig) ->
         }
         stats["mean"] = round(float(v.mean()), 1)
     return {
-        "count": n,
+        "num_meshes": n,
+        "mean_vertices": stats.get("mean", 0.0),
         "seed": seed,
         "max_vertices": cfg.max_vertices,
         "num_vertices": stats,
@@ -72,3 +83,8 @@ def summarize(rows: Sequence[dict[str, object]], seed: int, cfg: SynthConfig) ->
         "primitive_counts": dict(primitives),
         "operation_counts": dict(operations),
     }
+
+
+def metrics(report: dict[str, object]) -> dict[str, object]:
+    """summary.json, the stage's DVC metrics: the headline numbers of ``report``."""
+    return {k: report[k] for k in METRIC_KEYS}
