@@ -1,10 +1,12 @@
 """Face recovery bench: per-mesh F1 table on ground-truth edges; time on a ~100K-edge graph; and
 the speed ratio against a release-style networkx clique + chordless-cycle search, measured in
-the same run (on the ~10K-edge bunny graph: networkx needs minutes there already).
+the same run (on the ~8K-edge goathead graph: networkx needs minutes there already). Both
+graphs come from ``data/raw/oded_goathead.obj`` (the large one: two midpoint subdivisions).
 
     python bench/bench_faces.py [--table] [--sides N] [--folder DIR ...]
 
-``--sides`` defaults to the pipeline's ``topo.max_face_sides``. The machine's load average is
+``--sides`` defaults to the pipeline's ``topo.max_face_sides``; ``--folder`` (repeatable)
+replaces the table's default folder, ``data/raw``. The machine's load average is
 printed with every timing (the bar is measured on a shared machine).
 Last line: ``speedup_vs_networkx: X.XX``.
 """
@@ -43,12 +45,17 @@ def networkx_faces(edges: np.ndarray) -> list[list[int]]:
     return faces
 
 
+GOATHEAD = ROOT / "data" / "raw" / "oded_goathead.obj"  # the largest committed mesh (triangles)
+
+
 def big_graph() -> tuple[np.ndarray, np.ndarray]:
-    """Ground-truth edges of the largest shared mesh after one midpoint subdivision (~100K)."""
+    """Ground-truth edges of the goathead after two midpoint subdivisions (~130K edges)."""
     import trimesh
 
-    m = load_reference(ROOT.parent / "shared/meshes/oded_demosthenes_low_res.obj")
-    v, f = trimesh.remesh.subdivide(m.vertices, m.face_index.reshape(-1, 3))
+    m = load_reference(GOATHEAD)
+    v, f = m.vertices, m.face_index.reshape(-1, 3)
+    for _ in range(2):
+        v, f = trimesh.remesh.subdivide(v, f)
     return v, PolyMesh.from_triangles(v, f).edges()
 
 
@@ -93,22 +100,22 @@ def _best_of(fn, repeats: int) -> tuple[float, object]:
 
 
 def speed(sides: int) -> float:
-    """Absolute time on the ~100K-edge graph (at 4 sides and at ``sides``); the networkx ratio
-    on the bunny (~10K edges), because networkx's chordless-cycle search takes minutes there."""
+    """Absolute time on the ~130K-edge graph (at 4 sides and at ``sides``); the networkx ratio
+    on the goathead (~8K edges), because networkx's chordless-cycle search takes minutes there."""
     v, e = big_graph()
     recover_faces(v, e)  # warm-up
-    print(f"\n~100K graph: {len(v)} vertices, {len(e)} edges")
+    print(f"\n~130K graph: {len(v)} vertices, {len(e)} edges")
     for k in sorted({4, sides}):
         t_big, faces = _best_of(lambda k=k: recover_faces(v, e, max_face_sides=k), 3)
         print(
             f"recover_faces(max_face_sides={k}): {t_big:.3f} s (best of 3), {len(faces)} faces; "
             f"{_load()}"
         )
-    m = load_reference(ROOT.parent / "shared/meshes/oded_bunny.obj")
+    m = load_reference(GOATHEAD)
     ev = m.edges()
     t_ours, ours = _best_of(lambda: recover_faces(m.vertices, ev), 3)
     t_nx, ref = _best_of(lambda: networkx_faces(ev), 1)
-    print(f"bunny graph: {m.num_vertices} vertices, {len(ev)} edges")
+    print(f"goathead graph: {m.num_vertices} vertices, {len(ev)} edges")
     print(f"recover_faces: {t_ours:.3f} s (best of 3), {len(ours)} faces")
     print(f"networkx cliques + chordless 4-cycles: {t_nx:.3f} s, {len(ref)} faces; {_load()}")
     return t_nx / t_ours
@@ -121,7 +128,7 @@ def main() -> None:
     ap.add_argument("--folder", type=Path, action="append")
     args = ap.parse_args()
     if args.table:
-        table(args.folder or [ROOT / "data/raw", ROOT.parent / "shared/meshes"], args.sides)
+        table(args.folder or [ROOT / "data/raw"], args.sides)
     print(f"speedup_vs_networkx: {speed(args.sides):.2f}")
 
 

@@ -5,7 +5,9 @@ the other, with no cleanup: the cost of just reading the meshes. The last line p
 ``ratio_vs_trimesh_load: X.XX`` = ingest meshes/s / trimesh-load meshes/s (1.00 would mean
 that loading, cleaning, normalising and writing cost no more than trimesh's load alone).
 
-    python bench/bench_ingest.py [--workers N] [--repeat R]
+    python bench/bench_ingest.py [--workers N] [--repeat R] [--folder DIR ...]
+
+``--folder`` (repeatable) replaces the default input, the committed ``data/raw``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from lato2.config.ingest import IngestConfig
 from lato2.mesh.ingest import discover, ingest_folder
 
 ROOT = Path(__file__).resolve().parents[1]
-FOLDERS = [ROOT / "data" / "raw", Path("/work/shared/meshes")]
+FOLDERS = [ROOT / "data" / "raw"]
 
 
 def _time_ingest(src: Path, cfg: IngestConfig) -> tuple[float, int]:
@@ -43,11 +45,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=1, help="ingest workers (reference: 1)")
     ap.add_argument("--repeat", type=int, default=3, help="best of R runs")
+    ap.add_argument("--folder", type=Path, action="append", help="mesh folder (default data/raw)")
     args = ap.parse_args()
     cfg = IngestConfig(workers=args.workers, max_reject_fraction=1.0)
     total_ingest = total_ref = 0.0
     total_n = 0
-    for src in FOLDERS:
+    for src in args.folder or FOLDERS:
         if not src.is_dir():
             continue
         n = len(discover(src, cfg.extensions))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,6 +16,7 @@ from lato2.mesh.polymesh import PolyMesh
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
 RES = 16  # voxel size 1/16
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"  # committed meshes
 
 
 def _square_with_close_vertex() -> PolyMesh:
@@ -67,7 +70,7 @@ def test_polygon_with_repeated_corner_collapsing_to_two_is_dropped() -> None:
 
 
 def test_coords_offsets_and_order_describe_the_clustered_vertices() -> None:
-    mesh = normalize(load_obj("/work/shared/meshes/oded_spot_control_mesh.obj"))
+    mesh = normalize(load_obj(RAW / "oded_spot_control_mesh.obj"))
     cm = cluster_vertices(mesh, RES)
     assert cm.num_collisions > 0  # coarse grid: some vertices must merge
     coords, offsets = cm.fine_coords, cm.fine_offsets

@@ -20,6 +20,9 @@ from lato2.topology.graph import build_graph
 from lato2.topology.reference import load_reference, mesh_files, reference_polygons
 
 ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"  # committed test meshes that data/raw lacks (README there)
+# the development machines' full mesh set, beside the repo: only the one optional test below
+# reads it, and skips where it is absent
 SHARED = ROOT.parent / "shared" / "meshes"
 BAR_SIDES = TopoConfig().max_face_sides  # the pipeline's setting (the real meshes hold n-gons)
 
@@ -111,10 +114,7 @@ def test_closed_mesh_is_manifold_and_consistently_wound() -> None:
 
 
 def test_each_edge_bounds_at_most_two_faces_on_real_mesh() -> None:
-    path = SHARED / "quaternius_farm_buildings_windmill.obj"
-    if not path.exists():
-        pytest.skip("shared mesh set not present")
-    m = load_obj(path)
+    m = load_obj(DATA / "quaternius_farm_buildings_windmill.obj")
     got = recover_faces(m.vertices, m.edges(), max_face_sides=BAR_SIDES)
     use = Counter(
         (min(a, b), max(a, b)) for p in got for a, b in zip(p, p[1:] + p[:1], strict=True)
@@ -274,8 +274,9 @@ def _set_f1(folder: Path) -> list[float]:
 @pytest.mark.slow
 @pytest.mark.parametrize("folder", [ROOT / "data" / "raw", SHARED], ids=["data_raw", "shared"])
 def test_ground_truth_edges_recover_faces_f1_bar(folder: Path) -> None:
-    if not mesh_files(folder):
-        pytest.skip(f"no meshes in {folder}")
+    if folder == SHARED and not mesh_files(SHARED):
+        pytest.skip(f"optional: the shared mesh set is not present at {SHARED}")
+    assert len(mesh_files(folder)) >= 20  # data/raw: committed, never skipped
     f1 = _set_f1(folder)
     assert np.mean(f1) >= 0.99, f"mean face F1 {np.mean(f1):.4f} (min {min(f1):.4f})"
 

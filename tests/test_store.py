@@ -26,7 +26,8 @@ from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
-SHARED = Path("/work/shared/meshes")
+# committed meshes (data/raw/README.md): no machine-specific path
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 
 
 def _params(**sample) -> Params:
@@ -55,7 +56,7 @@ def srcs(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
     cube = PolyMesh.from_polygons((CUBE_VERTS - 0.5) * 0.8, CUBE_QUADS)
     flat = PolyMesh.from_polygons([[-0.4, 0, 0], [0.4, 0, 0], [0.0, 0, 0]], [[0, 1, 2]])
     real = {
-        n: normalize(load_obj(SHARED / f"{n}.obj"))
+        n: normalize(load_obj(RAW / f"{n}.obj"))
         for n in ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
     }
     a = _write_folder(root / "a", {"cube": cube, "flat": flat, **real}, "gone,test,failed\n")

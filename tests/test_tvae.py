@@ -27,7 +27,7 @@ from lato2.topology.candidates import sample_candidates
 from lato2.topology.pairs import decode_all_pairs, decode_knn, decode_pairs, knn_recall
 
 ROOT = Path(__file__).resolve().parents[1]
-FOX = Path("/work/shared/meshes/quaternius_animals_red_fox.obj")
+FOX = ROOT / "data" / "raw" / "quaternius_animals_red_fox.obj"
 TINY = dict(width=32, heads=2, enc_depth=2, dec_depth=2, fourier_width=24, edge_hidden=16)
 
 

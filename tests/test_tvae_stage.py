@@ -37,7 +37,8 @@ from lato2.topology.tvae_stage import TopoDataset, load_tvae, train_tvae
 from pipeline.cli import app
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
-SHARED = Path("/work/shared/meshes")
+# committed meshes (data/raw/README.md): no machine-specific path
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 CALIBRATED = 0.3125  # off the calibration grid, so it can only come from the patch
 TINY = dict(width=32, heads=2, enc_depth=2, dec_depth=2, fourier_width=24, edge_hidden=16)
 TRAIN = dict(max_steps=4, batch_size=1, warmup_steps=0, checkpoint_every=2, progress=False)
@@ -86,14 +87,14 @@ def stores(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, str]:
     root = tmp_path_factory.mktemp("tvae_src")
     seen = {
         "cube": _cube(),
-        "fish": normalize(load_obj(SHARED / "oded_fish_control_mesh.obj")),
-        "spot": normalize(load_obj(SHARED / "oded_spot_control_mesh.obj")),
+        "fish": normalize(load_obj(RAW / "oded_fish_control_mesh.obj")),
+        "spot": normalize(load_obj(RAW / "oded_spot_control_mesh.obj")),
     }
     salt = _salt_with_val(sorted(seen), 0.5)
     train_store = root / "samples"
     sample_folders([_write_folder(root / "a", seen)], train_store, _params(salt))
     unseen = {
-        "fox": normalize(load_obj(SHARED / "quaternius_animals_red_fox.obj")),
+        "fox": normalize(load_obj(RAW / "quaternius_animals_red_fox.obj")),
         "c": _cube(0.5),
     }
     other_store = root / "other"

@@ -3,6 +3,8 @@ order, unit normals, the four-way split and what each mode weights by."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -15,6 +17,7 @@ from lato2.mesh.polymesh import PolyMesh
 from tests.badmeshes import CUBE_QUADS, CUBE_VERTS
 
 K = 4000
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"  # committed meshes
 
 
 def _rng(seed: int = 0) -> np.random.Generator:
@@ -23,7 +26,7 @@ def _rng(seed: int = 0) -> np.random.Generator:
 
 def _fish() -> PolyMesh:
     """Real control mesh: triangles, quads and n-gons."""
-    return normalize(load_obj("/work/shared/meshes/oded_fish_control_mesh.obj"))
+    return normalize(load_obj(RAW / "oded_fish_control_mesh.obj"))
 
 
 def _open_grid() -> PolyMesh:

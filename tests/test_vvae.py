@@ -27,7 +27,8 @@ from lato2.vvae.batch import TRAIN_KEYS, model_inputs, subsample_points
 from lato2.vvae.evaluate import score_mesh
 from pipeline.cli import app
 
-SHARED = Path("/work/shared/meshes")
+# committed meshes (data/raw/README.md): no machine-specific path
+RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
 MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
 FINE, LATENT = 32, 8
 TINY = dict(
@@ -61,7 +62,7 @@ def _store(root: Path, names: tuple[str, ...], salt: str = "") -> Path:
     folder = root / "src"
     (folder / "meshes").mkdir(parents=True)
     for n in names:
-        save_obj(folder / "meshes" / f"{n}.obj", normalize(load_obj(SHARED / f"{n}.obj")))
+        save_obj(folder / "meshes" / f"{n}.obj", normalize(load_obj(RAW / f"{n}.obj")))
     rows = "".join(f"{n},test,ok\n" for n in names)
     (folder / "manifest.csv").write_text("id,source,status\n" + rows)
     p = _params()
@@ -268,7 +269,7 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     # with the same seed it gives the same metrics and the same bytes
     assert train_vvae(store, out, _params(num_threads=threads + 1, train_points=500)) == metrics
     assert (out / "val_vertices.png").read_bytes() == png
-    unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "oded_wingnut"))
+    unseen = _store(tmp_path / "unseen", ("oded_penguin_control_mesh", "quaternius_fish_shark"))
     res = eval_vvae(out, unseen, tmp_path / "eval.json")
     assert res["num_meshes"] == 2
     assert json.loads((tmp_path / "eval.json").read_text()) == res
