@@ -108,13 +108,20 @@ def test_teacher_forcing_keeps_exactly_true_children(store: Path) -> None:
     m = _model()
     kw, t = model_inputs(b, FINE)
     d = m(**kw, targets=t).decoded
+    # the truth at each level, from the batch alone (not through VertexTargets): the
+    # ancestors of the mesh's fine vertex cells
+    fine = torch.cat([b["fine_coords_batch"][:, None].long(), b["fine_coords"].long()], 1)
+    assert [lv.res for lv in d.levels] == [LATENT * 2**k for k in range(len(d.levels))]
     for lv in d.levels:
-        assert torch.equal(lv.keep, lv.labels)
-    fine = d.levels[-1]
-    assert fine.res == FINE and int(fine.keep.sum()) == len(d.coords)
-    assert bool(t.labels(d.coords, FINE).all())
-    # every true fine cell whose latent cell is in the support is reached
-    assert len(d.coords) == len(b["fine_coords"])
+        up = FINE // lv.res
+        truth = {tuple(c) for c in torch.cat([fine[:, :1], fine[:, 1:] // up], 1).tolist()}
+        # the labels mark exactly the candidates that hold a vertex ...
+        assert lv.labels.tolist() == [tuple(c) in truth for c in lv.coords.tolist()]
+        # ... and teacher forcing keeps those and reaches every true voxel, each once
+        kept = lv.coords[lv.keep].tolist()
+        assert len(kept) == len(truth) and {tuple(c) for c in kept} == truth, lv.res
+    assert d.levels[-1].res == FINE
+    assert {tuple(c) for c in d.coords.tolist()} == {tuple(c) for c in fine.tolist()}
 
 
 def test_inference_keeps_at_least_one_child_per_parent(store: Path) -> None:
@@ -211,6 +218,53 @@ def test_paper_scale_parameter_count() -> None:
         m = VVAE(VVAEConfig.paper(), 1024, 64)
     n = sum(p.numel() for p in m.parameters() if p.requires_grad)
     assert abs(n - 320e6) <= 0.2 * 320e6, n
+
+
+def test_paper_profile_path_runs_forward_and_backward(store: Path) -> None:
+    """The paper profile's encoder path (a unit VDF, no vertex sketch, the points pooled on
+    the fine grid and strided convs down to the latent grid, windowed attention) at toy
+    sizes; otherwise it is only parameter-counted."""
+    b = _batch(store)
+    d3 = b["vdf"].view(-1, 3, 3)  # the profile's store: sample.normalize_vdf (eps 1e-8)
+    b = {**b, "vdf": (d3 / d3.norm(dim=-1, keepdim=True).clamp_min(1e-8)).view(-1, 9)}
+    cfg = VVAEConfig.paper(**{**TINY, "enc_depth": 2, "dec_depth": 2, "window": 4})
+    assert cfg.vdf_downsample and not cfg.vertex_pool and not cfg.sketch_readout
+    assert cfg.attention == "window" and cfg.enc_blocks == cfg.dec_blocks == 3
+    torch.manual_seed(0)
+    m = VVAE(cfg, FINE, LATENT)
+    assert m.pool_res == FINE and len(m.downs) == 2 and m.vertex_pool is None  # 32 -> 16 -> 8
+    kw, t = model_inputs(b, FINE)
+    out = m(**kw, targets=t)
+    loss, _ = vvae_loss(out, t, m.config)
+    assert loss.ndim == 0 and torch.isfinite(loss)
+    loss.backward()
+    # shapes: one Gaussian per support cell; levels latent -> fine; every true fine cell
+    mu, n_support = out.posterior.mu, len(kw["support"])
+    assert mu.res == LATENT and mu.feats.shape == (n_support, cfg.latent_channels)
+    assert out.posterior.logvar.shape == mu.feats.shape
+    assert {tuple(c) for c in mu.coords.tolist()} == {tuple(c) for c in kw["support"].tolist()}
+    d = out.decoded
+    assert [lv.res for lv in d.levels] == [8, 16, 32]
+    assert all(lv.logits.shape == (len(lv.coords),) for lv in d.levels)
+    n_fine = len(b["fine_coords"])
+    assert d.coords.shape == (n_fine, 4) and d.offsets.shape == (n_fine, 3)
+    assert bool(d.offsets.abs().max() <= 1)
+    # gradients: finite everywhere, and non-zero in the point net, in each strided conv
+    # (and its zero-initialised residual output conv), and through the decoder
+    grads = {n: p.grad for n, p in m.named_parameters() if p.requires_grad}
+    assert all(g is None or bool(torch.isfinite(g).all()) for g in grads.values())
+
+    def reached(prefix: str) -> bool:
+        got = [g for n, g in grads.items() if n.startswith(prefix) and g is not None]
+        return bool(got) and any(float(g.abs().sum()) > 0 for g in got)
+
+    for prefix in ("point_net.", "downs.0.down.", "downs.1.down.", "downs.1.blocks.2.conv2."):
+        assert reached(prefix), prefix
+    for prefix in ("from_latent.", "decoder.", "latent_head.", "offset_head."):
+        assert reached(prefix), prefix
+    for k in range(len(m.ups)):
+        for part in ("subdivide.", "blocks.2.conv2.", "head.", "cross."):
+            assert reached(f"ups.{k}.{part}"), (k, part)
 
 
 def test_bad_inputs_are_errors(store: Path) -> None:
