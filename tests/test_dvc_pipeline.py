@@ -39,6 +39,23 @@ def test_repro_builds_data_stages(project: Path) -> None:
     assert item["points"].shape == (512, 3) and item["vdf"].shape == (512, 9)
 
 
+def test_metrics_show_fits_a_terminal(project: Path) -> None:
+    """The data stages' metrics are a few headline counts; the detail is in report.json."""
+    out = dvc("metrics", "show", "--md", cwd=project)
+    table = [ln for ln in out.splitlines() if ln.startswith("|")]
+    header = [c.strip() for c in table[0].strip("|").split("|")]
+    rows = {
+        r[0]: r[1:] for r in ([c.strip() for c in ln.strip("|").split("|")] for ln in table[2:])
+    }
+    data = {f"build/{s}/summary.json" for s in ("ingest", "synth", "samples")}
+    assert data <= set(rows), rows
+    assert header[0] == "Path" and len(header) - 1 <= 20, header  # 75 columns before
+    for path in data:
+        assert sum(c != "-" for c in rows[path]) <= 12, (path, rows[path])
+    for stage in ("ingest", "synth", "samples"):
+        assert json.loads((project / "build" / stage / "report.json").read_text())
+
+
 def test_second_repro_does_nothing(project: Path) -> None:
     out = dvc("repro", *DATA_STAGES, cwd=project)
     assert "Running stage" not in out, out
