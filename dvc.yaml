@@ -143,10 +143,90 @@ stages:
     metrics:
       - build/tvae/metrics.json
 
+  cache-latents:
+    cmd: lato2 cache-latents --store build/samples --vvae build/vvae --tvae build/tvae --out build/latents --params params.yaml
+    deps:
+      - build/samples/shards
+      - build/samples/index.json
+      - build/vvae/model.json
+      - build/vvae/model.safetensors
+      - build/tvae/model.json
+      - build/tvae/model.safetensors
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/grid.py
+      - lato2/latents
+      - lato2/mesh
+      - lato2/nn
+      - lato2/sparse
+      - lato2/topology
+      - lato2/train
+      - lato2/tvae
+      - lato2/utils
+      - lato2/vvae
+      - pipeline/common.py
+      - pipeline/latents.py
+    params:
+      - latents
+    outs:
+      - build/latents/shards
+      - build/latents/index.json
+      - build/latents/stats.json
+    metrics:
+      - build/latents/summary.json
+
+  train-tflow:
+    cmd: lato2 train-tflow --latents build/latents --store build/samples --tvae build/tvae --out build/tflow --params params.yaml
+    deps:
+      - build/latents/shards
+      - build/latents/index.json
+      - build/latents/stats.json
+      - build/samples/shards
+      - build/samples/index.json
+      - build/tvae/model.json
+      - build/tvae/model.safetensors
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/flow
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
+      - lato2/tflow
+      - lato2/topology
+      - lato2/train
+      - lato2/tvae
+      - lato2/utils
+      - pipeline/common.py
+      - pipeline/tflow.py
+    params:
+      - seed
+      - tflow
+      - topo
+      - metrics
+      - data
+    outs:
+      - build/tflow/model.json
+      - build/tflow/model.safetensors
+      - build/tflow/latent_stats.json
+      - build/tflow/val_wireframes.png
+      - build/tflow/checkpoints:
+          persist: true
+          cache: false
+      - build/tflow/live:
+          persist: true
+          cache: false
+    metrics:
+      - build/tflow/metrics.json
+
 # Training curves (dvclive). Top-level, so they are not outputs themselves: the live/ folders
 # are persistent stage outputs, kept across reruns for resume.
 plots:
   - build/vvae/live/plots/metrics:
       x: step
   - build/tvae/live/plots/metrics:
+      x: step
+  - build/tflow/live/plots/metrics:
       x: step

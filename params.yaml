@@ -180,3 +180,56 @@ tvae:
     device: auto
     ddp_find_unused: false
     progress: true
+# Latent cache: both VAEs' posterior means per stored mesh (lato2 cache-latents)
+latents:
+  meshes_per_shard: 64
+  num_threads: 1
+# T-Flow: velocity network over per-vertex T-VAE latents (lato2 train-tflow). The paper gives
+# no sizes; these are CPU-scale, the paper profile takes TRELLIS-like ones.
+tflow:
+  width: 128
+  heads: 4
+  depth: 4
+  mlp_ratio: 4.0
+  fourier_width: 48
+  bins: 1024
+  rope: true
+  rope_base: 10000.0
+  latent_dim: 48  # = tvae.latent_dim
+  qk_norm: true
+  time_freq_dim: 256
+  cg: true
+  cg_res: 16  # = grid.latent_res
+  cg_channels: 32
+  cg_tokens_res: 8
+  cg_dropout: 0.1
+  dense_mask_max_n: 4096
+  num_threads: 1
+  max_vertices: 1024
+  token_budget: 2048
+  t_distribution: logit_normal
+  t_mean: 0.0
+  t_std: 1.0
+  steps: 24
+  rescale: 1.0
+  plot_meshes: 4
+  train:
+    lr: 0.001
+    weight_decay: 0.0
+    betas: [0.9, 0.999]
+    batch_size: 2
+    grad_clip: 1.0
+    ema: 0.0
+    schedule: cosine
+    warmup_steps: 50
+    min_lr_ratio: 0.05
+    max_steps: 1500
+    checkpoint_every: 250
+    log_every: 10
+    eval_every: 0
+    num_workers: 0
+    seed: 0
+    amp: bf16
+    device: auto
+    ddp_find_unused: false
+    progress: true

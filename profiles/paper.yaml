@@ -57,3 +57,19 @@ tvae:
   offset_sketch: false  # ours, not the paper's: the paper's encoder learns the code
   train:
     lr: 1.0e-4
+# T-Flow: the paper gives no sizes; width/heads/depth follow TRELLIS's large flow
+# transformer, d_z = 16 is the paper's T-VAE latent, c_g a 64^3 occupancy to 16^3 tokens.
+tflow:
+  bins: 1024
+  fourier_width: 768
+  width: 1024
+  heads: 16
+  depth: 24
+  latent_dim: 16
+  qk_norm: true
+  cg: true
+  cg_res: 64
+  cg_channels: 128
+  cg_tokens_res: 16
+  train:
+    lr: 1.0e-4

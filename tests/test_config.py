@@ -115,12 +115,17 @@ def test_paper_profile_gives_the_papers_parameter_counts() -> None:
 
 def test_paper_profile_and_the_config_paper_sizes_agree() -> None:
     """`VVAEConfig.paper()` / `TVAEConfig.paper()` and profiles/paper.yaml give one model."""
-    from lato2.config import tvae, vvae
+    from lato2.config import tflow, tvae, vvae
 
     profile = yaml.safe_load((ROOT / "profiles" / "paper.yaml").read_text())
-    for section, sizes in (("vvae", vvae.PAPER_SIZES), ("tvae", tvae.PAPER_SIZES)):
+    sections = (
+        ("vvae", vvae.PAPER_SIZES),
+        ("tvae", tvae.PAPER_SIZES),
+        ("tflow", tflow.PAPER_SIZES),
+    )
+    for section, sizes in sections:
         assert {k: v for k, v in profile[section].items() if k != "train"} == sizes, section
     _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
-    for section, sizes in (("vvae", vvae.PAPER_SIZES), ("tvae", tvae.PAPER_SIZES)):
+    for section, sizes in sections:
         merged = getattr(p, section)  # nothing of the CPU scale leaks through the overlay
         assert {k: getattr(merged, k) for k in sizes} == sizes, section
