@@ -45,6 +45,10 @@ def evaluate(
     out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
     split: SplitOpt = None,
     params: ParamsOpt = Path("params.yaml"),
+    latent_noise: Annotated[
+        float,
+        typer.Option("--latent-noise", min=0.0, help="decode mu + S * std * eps (robustness)"),
+    ] = 0.0,
 ) -> None:
     """Reconstruct every mesh of STORE from its true vertices; mean scores to OUT.
 
@@ -52,7 +56,9 @@ def evaluate(
     recovery (topo), metrics.num_points and the seed of the surface samples."""
     p = params_or_exit(params)
     errors = (*STAGE_ERRORS, ModelIOError)
-    metrics = run_stage("eval-tvae", lambda: eval_tvae(checkpoint, store, out, p, split), errors)
+    metrics = run_stage(
+        "eval-tvae", lambda: eval_tvae(checkpoint, store, out, p, split, latent_noise), errors
+    )
     _echo("eval-tvae", metrics, out)
 
 

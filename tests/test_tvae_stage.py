@@ -231,6 +231,18 @@ def test_train_tvae_end_to_end_then_rerun_is_deterministic(
     assert train_tvae(train_store, out, params) == metrics
     assert _bytes(out) == first  # same weights, same metrics, byte-identical PNG
 
+    # decoding from a latent alone: noise 0 scores exactly as the reconstruction does, noise
+    # is seeded per mesh, and noise moves the result
+    from lato2.tvae.robustness import noisy_latent_scores
+
+    model, store = load_tvae(out), open_store(train_store)
+    val = store.split_indices("val")
+    clean = tvae_stage.mean_scores(noisy_latent_scores(model, store, val, params, 0.0))
+    assert clean == metrics
+    noisy = tvae_stage.mean_scores(noisy_latent_scores(model, store, val, params, 3.0))
+    assert noisy == tvae_stage.mean_scores(noisy_latent_scores(model, store, val, params, 3.0))
+    assert noisy != clean
+
 
 @pytest.mark.slow
 def test_eval_tvae_cli_on_an_unseen_store(stores, tmp_path: Path) -> None:

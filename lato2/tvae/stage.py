@@ -36,6 +36,7 @@ from lato2.tvae.evaluate import evaluate_meshes, mean_scores
 from lato2.tvae.loss import loss_fn as tvae_loss_fn
 from lato2.tvae.model import TVAE
 from lato2.tvae.plot import wireframe_png
+from lato2.tvae.robustness import noisy_latent_scores
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 
@@ -172,10 +173,19 @@ def eval_tvae(
     out: str | Path,
     params: Params,
     split: str | None = None,
+    latent_noise: float = 0.0,
 ) -> dict[str, Any]:
-    """`evaluate_tvae` of a saved checkpoint on any store; the means are written to ``out``."""
+    """`evaluate_tvae` of a saved checkpoint on any store; the means are written to ``out``.
+    ``latent_noise > 0`` decodes ``mu + latent_noise * std * eps`` instead
+    (`lato2.tvae.robustness`): how an inexact (flow-sampled) latent decodes."""
+    model = load_tvae(checkpoint)
     with torch_threads(params.tvae.num_threads):
-        metrics = evaluate_tvae(load_tvae(checkpoint), store_path, params, split)
+        if latent_noise > 0:
+            store = open_store(store_path)
+            idx = store.split_indices(split)
+            metrics = mean_scores(noisy_latent_scores(model, store, idx, params, latent_noise))
+        else:
+            metrics = evaluate_tvae(model, store_path, params, split)
     write_json(out, metrics)
     return metrics
 
