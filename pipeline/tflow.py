@@ -79,6 +79,21 @@ def evaluate(
     _echo("eval-tflow", m, out)
 
 
+def anchor(
+    method: Annotated[str, typer.Option("--method", help="knn4 or bpa (ball pivoting)")],
+    store: StoreOpt,
+    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    split: SplitOpt = None,
+    params: ParamsOpt = Path("params.yaml"),
+) -> None:
+    """A classical connectivity anchor from the true vertices alone; mean scores to OUT."""
+    from lato2.tflow.stage import eval_anchor
+
+    p = params_or_exit(params)
+    m = run_stage("eval-anchor", lambda: eval_anchor(method, store, out, p, split), _errors())
+    _echo(f"eval-anchor {method}", m, out)
+
+
 def connect(
     vertices: Annotated[Path, typer.Option("--vertices", help="PLY, OBJ, XYZ or NPY vertex set")],
     out: Annotated[Path, typer.Option("--out", help="mesh file: OBJ (polygons), PLY or GLB")],
@@ -116,4 +131,5 @@ def connect(
 def register(app: typer.Typer) -> None:
     app.command("train-tflow")(train)
     app.command("eval-tflow")(evaluate)
+    app.command("eval-anchor")(anchor)
     app.command("connect")(connect)

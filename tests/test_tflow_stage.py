@@ -210,3 +210,18 @@ def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
     )
     assert bad.exit_code == 1 and "expected [N,3]" in bad.output
     assert not (tmp_path / "b.obj").exists()
+
+
+def test_anchors_score_on_a_real_mesh(tmp_path: Path) -> None:
+    from lato2.tflow.anchors import ball_pivoting, knn_graph
+
+    fox = normalize(load_obj(RAW / "quaternius_animals_red_fox.obj"))
+    e = knn_graph(fox.vertices, 4)
+    assert (e[:, 0] < e[:, 1]).all() and len(np.unique(e, axis=0)) == len(e)
+    deg = np.bincount(e.reshape(-1), minlength=len(fox.vertices))
+    assert deg.min() >= 4  # each vertex keeps its own 4 nearest
+    be, tris = ball_pivoting(fox.vertices)
+    assert len(tris) > 0 and be.max() < len(fox.vertices)
+    truth = {tuple(x) for x in fox.edges().tolist()}
+    hits = len(truth & {tuple(x) for x in be.tolist()})
+    assert hits > 0.2 * len(truth)  # a real (if weak) reconstruction, not noise

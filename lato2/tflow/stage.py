@@ -20,6 +20,7 @@ from lato2.data.latents import open_latents
 from lato2.data.store import SampleStore, open_store
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
+from lato2.tflow.anchors import evaluate_anchor
 from lato2.tflow.data import PackDataset, collate_packs
 from lato2.tflow.evaluate import evaluate_meshes, predict_edges, split_by_size
 from lato2.tflow.loss import loss_fn
@@ -28,6 +29,7 @@ from lato2.tflow.sample import LatentStats, structure_of
 from lato2.topology.faces import recover_faces
 from lato2.train import fit
 from lato2.train.rng import seed_all
+from lato2.tvae.evaluate import mean_scores
 from lato2.tvae.model import TVAE
 from lato2.tvae.plot import wireframe_png
 from lato2.tvae.stage import plot_indices
@@ -130,6 +132,20 @@ def eval_tflow(
             geometry=geometry, steps=steps, seed=seed,
         )  # fmt: skip
     metrics = split_by_size(results, tflow.config.max_vertices)
+    write_json(out, metrics)
+    return metrics
+
+
+def eval_anchor(
+    anchor: str,
+    store_path: str | Path,
+    out: str | Path,
+    params: Params,
+    split: str | None = None,
+) -> dict[str, Any]:
+    """A classical anchor (`lato2.tflow.anchors`) on any store; means written to ``out``."""
+    store = open_store(store_path)
+    metrics = mean_scores(evaluate_anchor(anchor, store, store.split_indices(split), params))
     write_json(out, metrics)
     return metrics
 

@@ -81,20 +81,28 @@ def score_mesh(model: TVAE, item: dict, params: Params) -> MeshResult:
     return score_edges(pred, item, params, model.config.recover_max_degree)
 
 
-def score_edges(pred: PairScores, item: dict, params: Params, max_degree: float) -> MeshResult:
+def score_edges(
+    pred: PairScores,
+    item: dict,
+    params: Params,
+    max_degree: float,
+    faces: list[list[int]] | None = None,
+) -> MeshResult:
     """Score predicted edges over a store item's own vertices: faces are recovered from them
-    and compared with the item's polygons, the surface with its triangles. Any predictor of
-    edges for known vertices (the T-VAE, the T-Flow, a classical anchor) is scored here."""
+    (or given, for a method that makes its own, such as ball pivoting) and compared with the
+    item's polygons, the surface with its triangles. Any predictor of edges for known
+    vertices (the T-VAE, the T-Flow, a classical anchor) is scored here."""
     v = np.asarray(item["vertices"], np.float64)
     gt_e = np.asarray(item["edges"], np.int64).reshape(-1, 2)
     pred_e, probs = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     # A graph far denser than any mesh (an untrained model) would make cycle search explode.
     too_dense = 2 * len(pred_e) > max_degree * max(len(v), 1)
-    faces = (
-        []
-        if too_dense
-        else recover_faces(v, pred_e, probs, params.topo.max_face_sides, params.topo)
-    )
+    if faces is None:
+        faces = (
+            []
+            if too_dense
+            else recover_faces(v, pred_e, probs, params.topo.max_face_sides, params.topo)
+        )
     gt = PolyMesh(v, item["faces_poly_index"], item["faces_poly_size"])
     edge, face = set_prf(pred_e, gt_e), polygon_prf(faces, simple_polygons(gt))
     scores = {
