@@ -33,16 +33,15 @@ class TVAEConfig(Section):
     dec_depth: int = Field(1, ge=1)
     mlp_ratio: float = Field(4.0, gt=0)
     # per-vertex topology latent (paper 16); 48 at CPU scale, where the offset sketch's
-    # cross-talk falls with it (lato2/tvae/offset_sketch.py; unseen real meshes' edge F1
-    # 0.933 at 32, 0.962 at 48)
+    # cross-talk falls as it grows (lato2/tvae/offset_sketch.py; docs/experiments.md)
     latent_dim: int = Field(48, ge=1)
     rope: bool = True  # 3D RoPE on the integer (binned) coordinates
     # RoPE frequencies per axis are base^(-k/F), k < F = head_dim // 6 (in radians per bin)
     rope_base: float = Field(10000.0, gt=1)
     edge_hidden: int = Field(128, ge=1)  # edge MLP hidden width (release: 256)
     edge_depth: int = Field(1, ge=1)  # hidden layers of the edge MLP
-    # symmetric bilinear pair term (0 = the paper's head). 16 raised 1200-step val edge F1
-    # 0.587 -> 0.637, but then one mesh no longer overfits (README), so it stays off
+    # symmetric bilinear pair term (0 = the paper's head). 16 raised val edge F1, but then
+    # one mesh no longer overfits, so it stays off (docs/experiments.md)
     edge_rank: int = Field(0, ge=0)
     # >0: the edge head also sees the binned coordinates times this (0 = the paper's head)
     edge_coord_scale: float = Field(0.0, ge=0)
@@ -73,7 +72,7 @@ class TVAEConfig(Section):
     chunk_size: int = Field(65536, ge=1)  # pairs scored per chunk (bounds memory)
     # kNN candidates (the CPU default: far pairs are barely trained on), or all pairs i<j
     pair_mode: Literal["all", "knn"] = "knn"
-    # K of the kNN candidate mode; 64 reaches 98.6% of the true edges of our real meshes
+    # K of the kNN candidate mode; 64 reaches nearly all true edges of our real meshes
     infer_knn_k: int = Field(64, ge=1)
     calibrate_meshes: int = Field(16, ge=0)  # train meshes that pick `threshold`; 0 = keep it
     # stage (lato2.tvae.stage)

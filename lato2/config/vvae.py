@@ -40,7 +40,7 @@ class VVAEConfig(Section):
     mlp_ratio: float = Field(4.0, gt=0)
     attention: Literal["full", "window"] = "full"
     window: int = Field(8, ge=1)  # window edge in latent voxels (attention="window")
-    latent_channels: int = Field(128, ge=1)  # paper: 32 (see params.yaml for the CPU choice)
+    latent_channels: int = Field(128, ge=1)  # paper: 32 (why 128 at CPU scale: README)
     # latent voxels: "store" = the store's coarse_coords (cells holding a point or a vertex;
     # a vertex exactly on a cell face can sit in a cell no point reaches), "points" = only
     # the cells the sampled points reach
@@ -66,8 +66,8 @@ class VVAEConfig(Section):
     # ablations (paper Table 4)
     offset_head: bool = True  # False: vertices at fine voxel centres
     # False: pool points straight into the latent grid. Off at the CPU scale: in a 250-step
-    # budget the strided path never learned which latent cells hold vertices (README table);
-    # the paper profile turns it on.
+    # budget the strided path never learned which latent cells hold vertices
+    # (docs/experiments.md); the paper profile turns it on.
     vdf_downsample: bool = False
     # add to the latent mean a sketch of the VDF's own vertices (p + d, raw VDF only): per
     # latent cell the sum of a learned code per fine sub-cell holding one

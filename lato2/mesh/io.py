@@ -251,7 +251,7 @@ def load_triangle_file(path: Path) -> PolyMesh:
 
     ``process=False`` keeps trimesh from merging or dropping anything: the cleanup stage does
     that explicitly, with its own recorded parameters. ``skip_materials`` avoids decoding
-    textures we never use (over 100x faster on a textured glTF).
+    textures we never use, which dominate the load time of a textured glTF.
     """
     import trimesh
 

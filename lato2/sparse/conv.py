@@ -5,8 +5,9 @@ Weights are stored as ``[K^3, C_in, C_out]`` (offset-major, x-major offsets), i.
 Two algorithms compute the same submanifold conv from the cached kernel map:
 ``"im2col"`` (default; gather ``[rows, K^3*C]`` in row chunks with a zero row for misses, one
 matmul per chunk) and ``"gather_scatter"`` (per offset: gather hit rows, matmul,
-``index_add``). im2col measured 1.6-7x faster on CPU in ``bench/bench_sparse_conv.py``; both
-use one hand-written backward that stores no gathered copies.
+``index_add``). im2col is the default because it was the faster one on CPU in
+``bench/bench_sparse_conv.py``, which times both (docs/experiments.md); both use one
+hand-written backward that stores no gathered copies.
 """
 
 from __future__ import annotations
@@ -35,8 +36,8 @@ IM2COL_CHUNK_ROWS = 16384
 
 
 def _gather_rows(padded: Tensor, nbr: Tensor) -> Tensor:
-    """im2col block ``[rows, K^3 * C]``: ``index_select`` on the flat map, measured ~1.4x
-    faster on CPU than advanced indexing ``padded[nbr]``."""
+    """im2col block ``[rows, K^3 * C]``: ``index_select`` on the flat map, faster on CPU than
+    advanced indexing ``padded[nbr]``."""
     rows = padded.index_select(0, nbr.reshape(-1))
     return rows.reshape(nbr.shape[0], nbr.shape[1] * padded.shape[1])
 

@@ -21,9 +21,9 @@ With a per-mesh ``r``, ``cos(w.(x_j - x_i)/r)`` splits into per-vertex factors
 ``<left_i, right_j> + <left_j, right_i>``, times the envelope: two GEMMs and a distance per
 block of all-pairs decoding.
 
-Measured with a throwaway script on the 37 unseen real meshes (kNN-16 candidates, random
-``W``, sigma 4, no training): best edge F1 0.991 at full rank (2F = 256), 0.903 through
-``P`` of rank 32, 0.806 at rank 16. Training learns ``P`` and ``W`` from there.
+So a random ``W`` and ``P`` already separate a mesh's true edges from its near candidates,
+and training learns ``P`` and ``W`` from there (the figures, by rank of ``P``, are in
+docs/experiments.md).
 """
 
 from __future__ import annotations
@@ -136,9 +136,9 @@ class OffsetSketch(nn.Module):
         that kNN decoding will score, and ``s_i = A_i y_i`` for the true-neighbour
         indicator ``y_i``. The readout ``A_i^T z_i`` is then the ridge projection of
         ``y_i`` onto what ``L`` numbers can hold, not ``y_i`` plus cross-talk from every
-        correlated candidate. ``lam`` is ``ridge`` times the mean eigenvalue. With a random
-        ``P``, before any training, the best edge F1 on the unseen real meshes (kNN-64
-        candidates) went from 0.803 to 0.928 at L = 32, and from 0.646 to 0.741 at L = 16.
+        correlated candidate. ``lam`` is ``ridge`` times the mean eigenvalue. That is why the
+        whitened code decodes better than the plain sum even with a random ``P``, before any
+        training (docs/experiments.md).
         """
         b, n, _ = a.shape
         out = []

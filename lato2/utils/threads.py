@@ -12,8 +12,8 @@ import torch
 def torch_threads(n: int) -> Iterator[None]:
     """Run with ``n`` torch CPU threads (0: leave as is), then restore the old count.
 
-    On a small shared CPU two threads per process oversubscribe the cores; a T-VAE step
-    measured 10x slower with 2 threads than with 1 while other jobs ran."""
+    On a small shared CPU two threads per process oversubscribe the cores, and each step
+    then runs several times slower than with one thread (docs/experiments.md)."""
     old = torch.get_num_threads()
     if n:
         torch.set_num_threads(n)

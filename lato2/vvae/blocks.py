@@ -58,7 +58,8 @@ class LatentSkip(nn.Module):
     meets the token through a product, ``A z * E[pos] + C z + D[pos]``: "is there a vertex
     at q" is then a per-position linear read-out of the token, which a concat-MLP (or a
     chain of subdivisions) learns far more slowly. Without this path the fine levels see
-    the latent only through thin subdivisions (default-scale val vertex F1 0.008)."""
+    the latent only through thin subdivisions, and at the default scale they barely learned
+    (docs/experiments.md)."""
 
     def __init__(self, ctx_dim: int, out: int, scale: int, hidden: int = 64) -> None:
         super().__init__()
