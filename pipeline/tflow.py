@@ -66,14 +66,25 @@ def evaluate(
     ] = True,
     steps: StepsOpt = None,
     seed: SeedOpt = None,
+    vertices: Annotated[
+        str, typer.Option("--vertices", help="gt (true vertices) or vvae (its reconstruction)")
+    ] = "gt",
+    vvae: Annotated[Path, typer.Option("--vvae", help="V-VAE model directory")] = Path(
+        "build/vvae"
+    ),
 ) -> None:
-    """Ground-truth vertices + T-Flow + T-VAE decoder on any store; mean scores to OUT."""
+    """T-Flow + T-VAE decoder on any store, from the true or the V-VAE's vertices; mean scores
+    to OUT."""
     from lato2.tflow.stage import eval_tflow
 
     p = params_or_exit(params)
+    if vertices not in ("gt", "vvae"):
+        typer.secho(f"eval-tflow: --vertices must be gt or vvae, got {vertices!r}", err=True)
+        raise typer.Exit(2)
+    vdir = vvae if vertices == "vvae" else None
     m = run_stage(
         "eval-tflow",
-        lambda: eval_tflow(checkpoint, store, out, p, tvae, split, geometry, steps, seed),
+        lambda: eval_tflow(checkpoint, store, out, p, tvae, split, geometry, steps, seed, vdir),
         _errors(),
     )
     _echo("eval-tflow", m, out)

@@ -194,6 +194,11 @@ def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
     assert r2.exit_code == 0, r2.output
     e1, e2 = (json.loads((tmp_path / f).read_text()) for f in ("e1.json", "e2.json"))
     assert e1 == e2 and e1["num_meshes"] == 3  # seeded: the same scores twice
+    vv = ["--vertices", "vvae", "--vvae", str(tmp_path / "vvae"), "--split", "val"]
+    r3 = CliRunner().invoke(app, [*ev, "--out", str(tmp_path / "e3.json"), *vv])
+    assert r3.exit_code == 0, r3.output
+    e3 = json.loads((tmp_path / "e3.json").read_text())
+    assert e3["num_meshes"] == metrics["num_meshes"] and set(e3) == set(e1)
     # connect: a vertex set in its own frame in, a mesh in that frame out
     fox = load_obj(RAW / "quaternius_animals_red_fox.obj").vertices * 7.0 + 3.0
     np.save(tmp_path / "fox.npy", fox)
@@ -225,3 +230,39 @@ def test_anchors_score_on_a_real_mesh(tmp_path: Path) -> None:
     truth = {tuple(x) for x in fox.edges().tolist()}
     hits = len(truth & {tuple(x) for x in be.tolist()})
     assert hits > 0.2 * len(truth)  # a real (if weak) reconstruction, not noise
+
+
+def test_predicted_vertices_are_scored_through_their_true_cells() -> None:
+    """A V-VAE that finds every vertex (in another order) and a perfect edge set score 1; an
+    extra predicted vertex's edges count as wrong."""
+    from lato2.tflow.evaluate import match_cells
+    from lato2.tvae.evaluate import score_edges
+    from lato2.tvae.pairs import PairScores
+
+    mesh = normalize(load_obj(RAW / "oded_fish_control_mesh.obj"))
+    tris, _ = mesh.triangulate()
+    cells = np.floor((mesh.vertices + 0.5) * 128).astype(np.int64)
+    assert len(np.unique(cells, axis=0)) == len(cells)
+    item = {
+        "id": "fish", "vertices": mesh.vertices, "edges": mesh.edges(), "faces_tri": tris,
+        "faces_poly_index": mesh.face_index, "faces_poly_size": mesh.face_size,
+    }  # fmt: skip
+    perm = np.random.default_rng(0).permutation(len(cells))  # predicted vertex k = true perm[k]
+    extra = np.array([[500, 500, 500]])
+    pred_cells = np.concatenate([cells[perm], extra])
+    to_gt = match_cells(pred_cells, cells)
+    assert (to_gt[:-1] == perm).all() and to_gt[-1] == -1
+    inv = np.argsort(perm)
+    e = np.sort(inv[mesh.edges()], axis=1)
+    pv = np.concatenate([mesh.vertices[perm], [[0.4, 0.4, 0.4]]])
+    params = parse_params({"metrics": {"num_points": 2000}})
+
+    def score(edges: np.ndarray) -> dict:
+        t = torch.as_tensor(edges, dtype=torch.long)
+        pred = PairScores(t, torch.ones(len(t)), len(t))
+        return score_edges(pred, item, params, 8.0, vertices=pv, to_gt=to_gt).scores
+
+    assert score(e)["edge_f1"] == 1.0 and score(e)["face_f1"] > 0.9
+    n = len(pv) - 1
+    worse = score(np.concatenate([e, [[0, n], [1, n]]]))
+    assert worse["edge_recall"] == 1.0 and worse["edge_precision"] < 1.0

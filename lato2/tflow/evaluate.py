@@ -16,12 +16,16 @@ import numpy as np
 import torch
 
 from lato2.config import Params
+from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, sample_latent
+from lato2.train import to_device
 from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
 from lato2.tvae.model import TVAE
 from lato2.tvae.pairs import PairScores
+from lato2.vvae.batch import TRAIN_KEYS, model_inputs
+from lato2.vvae.model import VVAE, decoded_vertices
 
 
 def predict_edges(
@@ -52,9 +56,12 @@ def evaluate_meshes(
     geometry: bool = True,
     steps: int | None = None,
     seed: int | None = None,
+    vvae: VVAE | None = None,
 ) -> list[MeshResult]:
-    """Scores of the meshes at store positions ``indices``, ground-truth vertices; c_g from
-    the store's coarse structure (``geometry``) or the null token."""
+    """Scores of the meshes at store positions ``indices``; c_g from the store's coarse
+    structure (``geometry``) or the null token. With ``vvae``, the vertices are the V-VAE's
+    reconstruction from the stored points (paper Table 5 row 3), matched to the true ones by
+    fine cell for the edge and face scores."""
     cfg = tflow.config  # the sampler it was trained and validated with
     steps = cfg.steps if steps is None else steps
     seed = params.seed if seed is None else seed
@@ -62,12 +69,32 @@ def evaluate_meshes(
     tvae.eval()
     out = []
     for i in indices:
-        item = store.get(int(i), keys=(*EVAL_KEYS, "coarse_coords"))
-        v = np.asarray(item["vertices"], np.float32)
+        item = store.get(int(i), keys=(*EVAL_KEYS, "coarse_coords", "fine_coords"))
+        v, to_gt = np.asarray(item["vertices"], np.float32), None
+        if vvae is not None:
+            cells, pos = vvae_vertices(vvae, store, int(i))
+            v, to_gt = pos.astype(np.float32), match_cells(cells, np.asarray(item["fine_coords"]))
         occ = np.asarray(item["coarse_coords"]) if geometry else None
         pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
-        out.append(score_edges(pred, item, params, tvae.config.recover_max_degree))
+        r = score_edges(pred, item, params, tvae.config.recover_max_degree, vertices=v, to_gt=to_gt)
+        out.append(r)
     return out
+
+
+def vvae_vertices(vvae: VVAE, store: SampleStore, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """The V-VAE's decoded fine cells ``[n,3]`` and vertex positions ``[n,3]`` of mesh ``i``."""
+    vvae.eval()
+    batch = collate([as_tensors(store.get(i, keys=TRAIN_KEYS))])
+    device = next(vvae.parameters()).device
+    kwargs, _ = model_inputs(to_device(batch, device), vvae.fine_res)
+    return decoded_vertices(vvae(**kwargs).decoded, vvae.fine_res)[0]
+
+
+def match_cells(pred_cells: np.ndarray, gt_cells: np.ndarray) -> np.ndarray:
+    """For each predicted fine cell, the index of the true vertex in the same cell, or -1
+    (clustering leaves at most one vertex per fine cell, so the match is unique)."""
+    index = {tuple(c): j for j, c in enumerate(np.asarray(gt_cells).tolist())}
+    return np.array([index.get(tuple(c), -1) for c in np.asarray(pred_cells).tolist()], np.int64)
 
 
 def split_by_size(results: Sequence[MeshResult], max_vertices: int) -> dict[str, Any]:

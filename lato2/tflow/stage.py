@@ -35,6 +35,7 @@ from lato2.tvae.plot import wireframe_png
 from lato2.tvae.stage import plot_indices
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
+from lato2.vvae.model import VVAE
 
 METRICS_FILE = "metrics.json"
 PLOT_FILE = "val_wireframes.png"
@@ -122,14 +123,17 @@ def eval_tflow(
     geometry: bool = True,
     steps: int | None = None,
     seed: int | None = None,
+    vvae_dir: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Ground-truth vertices + T-Flow on any store (or one split); means written to ``out``."""
+    """T-Flow on any store (or one split): ground-truth vertices, or with ``vvae_dir`` the
+    V-VAE's reconstruction of them; means written to ``out``."""
     tflow, stats = load_tflow(checkpoint)
     tvae, store = load_checked(tvae_dir, TVAE), open_store(store_path)
+    vvae = None if vvae_dir is None else load_checked(vvae_dir, VVAE)
     with torch_threads(params.tflow.num_threads):
         results = evaluate_meshes(
             tflow, tvae, stats, store, store.split_indices(split), params,
-            geometry=geometry, steps=steps, seed=seed,
+            geometry=geometry, steps=steps, seed=seed, vvae=vvae,
         )  # fmt: skip
     metrics = split_by_size(results, tflow.config.max_vertices)
     write_json(out, metrics)

@@ -87,12 +87,20 @@ def score_edges(
     params: Params,
     max_degree: float,
     faces: list[list[int]] | None = None,
+    vertices: np.ndarray | None = None,
+    to_gt: np.ndarray | None = None,
 ) -> MeshResult:
-    """Score predicted edges over a store item's own vertices: faces are recovered from them
-    (or given, for a method that makes its own, such as ball pivoting) and compared with the
-    item's polygons, the surface with its triangles. Any predictor of edges for known
-    vertices (the T-VAE, the T-Flow, a classical anchor) is scored here."""
-    v = np.asarray(item["vertices"], np.float64)
+    """Score predicted edges: faces are recovered from them (or given, for a method that
+    makes its own, such as ball pivoting) and compared with the item's polygons, the surface
+    with its triangles. Any predictor of edges (the T-VAE, the T-Flow, an anchor) is scored
+    here.
+
+    The edges index the item's own vertices, or ``vertices`` (a predicted set, e.g. the
+    V-VAE's) with ``to_gt`` giving each one's true vertex (-1: none). Edges and faces are
+    then compared in true indices; those touching an unmatched vertex count as wrong."""
+    gt_v = np.asarray(item["vertices"], np.float64)
+    v = gt_v if vertices is None else np.asarray(vertices, np.float64)
+    to_gt = np.arange(len(v)) if to_gt is None else np.asarray(to_gt, np.int64)
     gt_e = np.asarray(item["edges"], np.int64).reshape(-1, 2)
     pred_e, probs = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     # A graph far denser than any mesh (an untrained model) would make cycle search explode.
@@ -103,8 +111,11 @@ def score_edges(
             if too_dense
             else recover_faces(v, pred_e, probs, params.topo.max_face_sides, params.topo)
         )
-    gt = PolyMesh(v, item["faces_poly_index"], item["faces_poly_size"])
-    edge, face = set_prf(pred_e, gt_e), polygon_prf(faces, simple_polygons(gt))
+    gt = PolyMesh(gt_v, item["faces_poly_index"], item["faces_poly_size"])
+    edge = set_prf(_in_gt(pred_e, to_gt, len(gt_v)), gt_e)
+    face = polygon_prf(
+        [_in_gt(np.asarray(f), to_gt, len(gt_v)) for f in faces], simple_polygons(gt)
+    )
     scores = {
         "edge_precision": edge.precision,
         "edge_recall": edge.recall,
@@ -112,9 +123,16 @@ def score_edges(
         "face_precision": face.precision,
         "face_recall": face.recall,
         "face_f1": face.f1,
-        **_surface(PolyMesh.from_polygons(v, faces), v, np.asarray(item["faces_tri"]), params),
+        **_surface(PolyMesh.from_polygons(v, faces), gt_v, np.asarray(item["faces_tri"]), params),
     }
     return MeshResult(str(item["id"]), v, gt_e, pred_e, faces, scores)
+
+
+def _in_gt(rows: np.ndarray, to_gt: np.ndarray, n_gt: int) -> np.ndarray:
+    """Predicted index rows in true indices; an unmatched corner becomes a fresh index past
+    the true ones (distinct per predicted vertex), so the row can never match a true one."""
+    mapped = to_gt[rows]
+    return np.where(mapped >= 0, mapped, n_gt + rows)
 
 
 @torch.no_grad()
