@@ -213,6 +213,7 @@ tflow:
   steps: 24
   rescale: 1.0
   plot_meshes: 4
+  objective: flow
   train:
     lr: 0.001
     weight_decay: 0.0

@@ -266,3 +266,28 @@ def test_predicted_vertices_are_scored_through_their_true_cells() -> None:
     n = len(pv) - 1
     worse = score(np.concatenate([e, [[0, n], [1, n]]]))
     assert worse["edge_recall"] == 1.0 and worse["edge_precision"] < 1.0
+
+
+def test_the_regress_baseline_learns_the_latent_in_one_pass() -> None:
+    """Table 6's deterministic predictor: the same network, vertices straight to the latent."""
+    torch.manual_seed(0)
+    cfg = TFlowConfig(**FTINY, latent_dim=4, cg_res=8, objective="regress", cg_dropout=0.0)
+    flow = TFlow(cfg)
+    m = _mesh(16, 4)
+    batch = collate_flow([m], 8)
+    opt = torch.optim.Adam(flow.parameters(), lr=3e-3)
+    first = None
+    for _ in range(150):
+        loss = tflow_loss(flow, batch, cfg)
+        first = float(loss) if first is None else first
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert float(loss) < 0.2 * first
+    st = LatentStats(np.zeros(4, np.float32), np.ones(4, np.float32))
+    a = sample_latent(flow, st, m.vertices, m.occupancy, 5, 1.0, 0, "a")
+    b = sample_latent(flow, st, m.vertices, m.occupancy, 9, 1.0, 1, "b")
+    assert torch.equal(a, b)  # no noise, no steps: one deterministic pass
+    assert float(((a - torch.from_numpy(m.z)) ** 2).mean()) < 0.2 * float(
+        torch.from_numpy(m.z).pow(2).mean()
+    )

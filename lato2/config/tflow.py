@@ -50,6 +50,9 @@ class TFlowConfig(Section):
     # tokens (pack size x its largest mesh), so big and small meshes train equally well
     max_vertices: int = Field(1024, ge=2)
     token_budget: int = Field(2048, ge=2)
+    # flow: the paper's rectified flow. regress: Table 6's deterministic predictor, the same
+    # network mapping the vertices straight to the latent (input 0, t = 1, target z)
+    objective: Literal["flow", "regress"] = "flow"
     # training times: logit-normal(t_mean, t_std) (TRELLIS: 1, 1), or uniform
     t_distribution: Literal["logit_normal", "uniform"] = "logit_normal"
     t_mean: float = 0.0

@@ -74,7 +74,12 @@ def sample_latent(
     def velocity(z: Tensor, t: Tensor) -> Tensor:
         return model(z, t.reshape(1), coords, valid, occ, drop)
 
-    z = sample(velocity, noise, steps, rescale)[0]
+    if model.config.objective == "regress":  # one pass, no noise: the deterministic baseline
+        z = model(torch.zeros_like(noise), torch.ones(1, device=device), coords, valid, occ, drop)[
+            0
+        ]
+    else:
+        z = sample(velocity, noise, steps, rescale)[0]
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return z * std + mean
