@@ -118,6 +118,7 @@ vvae:
     seed: 0
     amp: bf16
     device: auto
+    procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
     ddp_find_unused: false
     progress: true
 tvae:
@@ -178,6 +179,7 @@ tvae:
     seed: 0
     amp: bf16
     device: auto
+    procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
     ddp_find_unused: false
     progress: true
 # Latent cache: both VAEs' posterior means per stored mesh (lato2 cache-latents)
@@ -232,5 +234,6 @@ tflow:
     seed: 0
     amp: bf16
     device: auto
+    procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
     ddp_find_unused: false
     progress: true

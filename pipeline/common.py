@@ -10,6 +10,7 @@ from typing import Annotated, TypeVar
 import typer
 
 from lato2.config import Params, ParamsError, load_params
+from lato2.config.train import TrainConfig
 
 ParamsOpt = Annotated[Path, typer.Option("--params", help="params file (see params.yaml)")]
 ShardIndexOpt = Annotated[int, typer.Option("--shard-index", min=0, help="this job's shard")]
@@ -49,3 +50,13 @@ def run_stage(
     except errors as exc:
         typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
         raise typer.Exit(1) from None
+
+
+def relaunch_ddp(train: TrainConfig, argv: list[str]) -> None:
+    """With ``train.procs`` > 1 (0: every core), run this command again under torchrun and
+    exit with its status; return when this process should train itself."""
+    from lato2.train.launch import relaunch
+
+    code = relaunch(train.procs, train.device, "pipeline.cli", argv)
+    if code is not None:
+        raise typer.Exit(code)

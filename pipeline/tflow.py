@@ -14,6 +14,7 @@ from pipeline.common import (
     SplitOpt,
     StoreOpt,
     params_or_exit,
+    relaunch_ddp,
     run_stage,
 )
 
@@ -49,6 +50,8 @@ def train(
     from lato2.tflow.stage import train_tflow
 
     p = params_or_exit(params)
+    argv = ["--latents", str(latents), "--store", str(store), "--tvae", str(tvae)]
+    relaunch_ddp(p.tflow.train, ["train-tflow", *argv, "--out", str(out), "--params", str(params)])
     m = run_stage("train-tflow", lambda: train_tflow(latents, store, tvae, out, p), _errors())
     if m:
         _echo("train-tflow", m, out)

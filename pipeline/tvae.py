@@ -16,6 +16,7 @@ from pipeline.common import (
     SplitOpt,
     StoreOpt,
     params_or_exit,
+    relaunch_ddp,
     run_stage,
 )
 
@@ -34,6 +35,10 @@ def train(
 ) -> None:
     """Train the T-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
     p = params_or_exit(params)
+    relaunch_ddp(
+        p.tvae.train,
+        ["train-tvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
+    )
     metrics = run_stage("train-tvae", lambda: train_tvae(store, out, p))
     if metrics:
         _echo("train-tvae", metrics, out)

@@ -16,6 +16,7 @@ from pipeline.common import (
     SplitOpt,
     StoreOpt,
     params_or_exit,
+    relaunch_ddp,
     run_stage,
 )
 
@@ -34,6 +35,10 @@ def train(
 ) -> None:
     """Train the V-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
     p = params_or_exit(params)
+    relaunch_ddp(
+        p.vvae.train,
+        ["train-vvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
+    )
     metrics = run_stage("train-vvae", lambda: train_vvae(store, out, p))
     if metrics:
         _echo("train-vvae", metrics, out)

@@ -43,11 +43,15 @@ def imports_of(path: Path) -> frozenset[str]:
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:  # relative: resolve against this module's package
-                pkg = here.split(".")[: len(here.split(".")) - node.level + path.name.count("__init__")]
+                pkg = here.split(".")[
+                    : len(here.split(".")) - node.level + path.name.count("__init__")
+                ]
                 base = ".".join(pkg + ([node.module] if node.module else []))
             else:
                 base = node.module or ""
-            names = [f"{base}.{a.name}" if module_file(f"{base}.{a.name}") else base for a in node.names]
+            names = [
+                f"{base}.{a.name}" if module_file(f"{base}.{a.name}") else base for a in node.names
+            ]
         else:
             continue
         for name in names:

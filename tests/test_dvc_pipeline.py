@@ -93,18 +93,19 @@ def test_push_clone_pull_is_byte_identical(project: Path, tmp_path: Path) -> Non
 def test_training_stages_run_and_resume_as_noop(project: Path) -> None:
     """The whole DAG wires up: train-vvae and train-tvae run (a few steps), then skip."""
     params = yaml.safe_load((project / "params.yaml").read_text())
-    for model in ("vvae", "tvae"):
+    for model in ("vvae", "tvae", "tflow"):
         params[model]["train"].update(max_steps=2, checkpoint_every=1, warmup_steps=0)
         params[model]["plot_meshes"] = 1
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     out = dvc("repro", cwd=project)
     assert "Running stage 'train-vvae'" in out and "Running stage 'train-tvae'" in out
-    for model in ("vvae", "tvae"):
+    assert "Running stage 'cache-latents'" in out and "Running stage 'train-tflow'" in out
+    for model in ("vvae", "tvae", "tflow"):
         metrics = json.loads((project / "build" / model / "metrics.json").read_text())
         assert metrics["num_meshes"] >= 1
         assert (project / "build" / model / "checkpoints").is_dir()  # persisted for resume
     assert "Running stage" not in dvc("repro", cwd=project)
-    for model in ("vvae", "tvae"):  # the curves `dvc plots show` draws
+    for model in ("vvae", "tvae", "tflow"):  # the curves `dvc plots show` draws
         assert (project / "build" / model / "live/plots/metrics/train/loss.tsv").is_file()
 
 

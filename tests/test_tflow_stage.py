@@ -50,6 +50,8 @@ def test_packs_respect_the_token_budget_and_cover_every_mesh() -> None:
         assert len(p) * max(sizes[i] for i in p) <= 1000 or len(p) == 1
     assert [5] in packs  # the 1000-vertex mesh fills a pack alone
     assert make_packs(sizes, 1000) == packs  # deterministic
+    few = make_packs([3, 4, 5], 1000, min_packs=2)  # one pack would fit, a batch needs two
+    assert len(few) == 2 and sorted(i for p in few for i in p) == [0, 1, 2]
 
 
 def _mesh(n: int, seed: int, dim: int = 4) -> FlowMesh:

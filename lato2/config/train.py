@@ -39,6 +39,9 @@ class TrainConfig(Section):
     seed: int = Field(0, ge=0, description="data order and RNG streams")
     amp: Literal["bf16", "none"] = Field("bf16", description="bf16 autocast, CUDA only")
     device: Literal["auto", "cpu", "cuda"] = "auto"
+    procs: int = Field(
+        1, ge=0, description="DDP processes through torchrun; 0 = one per CPU core or GPU"
+    )
     ddp_find_unused: bool = Field(False, description="DDP find_unused_parameters")
     progress: bool = Field(True, description="tqdm progress bar on rank 0")
 

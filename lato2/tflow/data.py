@@ -24,9 +24,10 @@ from lato2.data.store import SampleStore
 from lato2.tflow.occupancy import occupancy_grid
 
 
-def make_packs(sizes: Sequence[int], budget: int) -> list[list[int]]:
+def make_packs(sizes: Sequence[int], budget: int, min_packs: int = 1) -> list[list[int]]:
     """Greedy packs of positions into ``sizes``: sorted by size (ties by position), a pack
-    grows while ``len(pack) * max size`` stays within ``budget``."""
+    grows while ``len(pack) * max size`` stays within ``budget``. Packs are then halved,
+    largest first, until there are ``min_packs`` (a global batch needs that many items)."""
     order = sorted(range(len(sizes)), key=lambda i: (sizes[i], i))
     packs: list[list[int]] = []
     for i in order:
@@ -34,6 +35,10 @@ def make_packs(sizes: Sequence[int], budget: int) -> list[list[int]]:
             packs[-1].append(i)
         else:
             packs.append([i])
+    while len(packs) < min_packs and any(len(p) > 1 for p in packs):
+        k = max(range(len(packs)), key=lambda j: (len(packs[j]), -j))
+        p = packs.pop(k)
+        packs[k:k] = [p[: len(p) // 2], p[len(p) // 2 :]]
     return packs
 
 
@@ -69,6 +74,7 @@ class PackDataset(Dataset):
         max_vertices: int,
         token_budget: int,
         use_synthetic: bool,
+        min_packs: int = 1,
     ) -> None:
         self.store, self.latents = store, latents
         keep, self.skipped = [], 0
@@ -84,7 +90,7 @@ class PackDataset(Dataset):
                 keep.append((i, n))
         if not keep:
             raise ValueError(f"{store.path}: no train meshes with 2..{max_vertices} vertices")
-        packs = make_packs([n for _, n in keep], token_budget)
+        packs = make_packs([n for _, n in keep], token_budget, min_packs)
         self.packs = [[keep[j][0] for j in p] for p in packs]
 
     def __len__(self) -> int:

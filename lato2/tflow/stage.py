@@ -78,8 +78,9 @@ def _train(
     _check(params, store, tvae)
     val = store.split_indices("val")
     data = PackDataset(
-        store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic
-    )
+        store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic,
+        min_packs=cfg.train.batch_size,
+    )  # fmt: skip
     log.info(
         "train-tflow: %d packs of %d meshes (%d skipped: above max_vertices or no latent)",
         len(data),
