@@ -39,6 +39,12 @@ sample:
   meshes_per_shard: 64
   workers: 2
   zstd_level: 3
+# How ingest and sample run their shards (README, Scale-out). No stage declares this section:
+# the outputs are byte-identical for any setting, so changing it reruns nothing.
+executor:
+  kind: local        # local | dask
+  scheduler: null    # dask: tcp://host:8786; null starts a LocalCluster of <stage>.workers
+  shard_count: null  # dask: tasks per stage; null = one per worker thread
 grid:
   fine_res: 128
   latent_res: 16

@@ -4,16 +4,52 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
+from enum import Enum
 from pathlib import Path
 from typing import Annotated, TypeVar
 
 import typer
 
 from lato2.config import Params, ParamsError, load_params
+from lato2.config.executor import ExecutorConfig
 
 ParamsOpt = Annotated[Path, typer.Option("--params", help="params file (see params.yaml)")]
-ShardIndexOpt = Annotated[int, typer.Option("--shard-index", min=0, help="this job's shard")]
-ShardCountOpt = Annotated[int, typer.Option("--shard-count", min=1, help="number of jobs")]
+ShardIndexOpt = Annotated[
+    int | None,
+    typer.Option("--shard-index", min=0, help="this job's shard (job arrays; default 0)"),
+]
+ShardCountOpt = Annotated[
+    int | None,
+    typer.Option(
+        "--shard-count",
+        min=1,
+        help="number of jobs (default 1); with --executor dask, of tasks "
+        "(default executor.shard_count, else one per worker thread)",
+    ),
+]
+
+
+class Executor(str, Enum):
+    local = "local"
+    dask = "dask"
+
+
+ExecutorOpt = Annotated[
+    Executor | None,
+    typer.Option(
+        "--executor",
+        help="local: this process (or one job of --shard-count); dask: every shard as a "
+        "task on a Dask cluster, then the merge (default: params executor.kind)",
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        help="dask scheduler address, e.g. tcp://host:8786 (default: params "
+        "executor.scheduler; none: a local cluster of <stage>.workers processes)",
+    ),
+]
 
 
 def params_or_exit(path: Path) -> Params:
@@ -43,3 +79,29 @@ def run_stage(
     except errors as exc:
         typer.secho(f"{stage}: {exc}", err=True, fg=typer.colors.RED)
         raise typer.Exit(1) from None
+
+
+def executor_or_exit(
+    p: Params,
+    executor: Executor | None,
+    scheduler: str | None,
+    shard_index: int | None,
+    shard_count: int | None,
+) -> ExecutorConfig:
+    """The executor settings: the options over params' ``executor`` section. Options that do
+    not fit the executor exit 2."""
+    kind = executor.value if executor is not None else p.executor.kind
+    bad = None
+    if kind == "local" and scheduler is not None:
+        bad = "--scheduler needs --executor dask"
+    elif kind == "dask" and shard_index is not None:
+        bad = "--shard-index is for job arrays (--executor local); --executor dask runs every shard"
+    if bad:
+        typer.secho(bad, err=True, fg=typer.colors.RED)
+        raise typer.Exit(2)
+    if kind == "local":
+        return ExecutorConfig(kind="local")
+    update = {"kind": "dask", "scheduler": scheduler or p.executor.scheduler}
+    if shard_count is not None:
+        update["shard_count"] = shard_count
+    return p.executor.model_copy(update=update)

@@ -9,7 +9,18 @@ import typer
 
 from lato2.data.store_index import merge_store
 from lato2.data.store_write import sample_folders
-from pipeline.common import ParamsOpt, ShardCountOpt, ShardIndexOpt, params_or_exit, run_stage
+from lato2.distributed.executor import EXECUTOR_ERRORS
+from pipeline.common import (
+    STAGE_ERRORS,
+    ExecutorOpt,
+    ParamsOpt,
+    SchedulerOpt,
+    ShardCountOpt,
+    ShardIndexOpt,
+    executor_or_exit,
+    params_or_exit,
+    run_stage,
+)
 
 SrcOpt = Annotated[
     list[Path], typer.Option("--src", help="ingest/synth output folder (repeatable)")
@@ -31,19 +42,32 @@ def sample(
     src: SrcOpt = DEFAULT_SRCS,
     out: StoreOpt = Path("build/samples"),
     params: ParamsOpt = Path("params.yaml"),
-    shard_index: ShardIndexOpt = 0,
-    shard_count: ShardCountOpt = 1,
+    shard_index: ShardIndexOpt = None,
+    shard_count: ShardCountOpt = None,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Cluster, VDF-sample and store every ok mesh of the --src folders.
 
     With --shard-count N > 1, job --shard-index I writes store shards k with k % N == I;
-    run `lato2 sample-merge --out STORE` once every job has finished.
+    run `lato2 sample-merge --out STORE` once every job has finished. With --executor dask,
+    every shard runs as a task on a Dask cluster, then the merge.
     """
     p = params_or_exit(params)
-    shard = None if shard_count == 1 and shard_index == 0 else (shard_index, shard_count)
+    ex = executor_or_exit(p, executor, scheduler, shard_index, shard_count)
+    if ex.kind == "dask":
+        from lato2.distributed.stages import sample_on_cluster
+
+        summary = run_stage(
+            "sample", lambda: sample_on_cluster(src, out, p, ex), STAGE_ERRORS + EXECUTOR_ERRORS
+        )
+        _echo_summary(out, summary)
+        return
+    index, count = shard_index or 0, shard_count or 1
+    shard = None if count == 1 and index == 0 else (index, count)
     summary = run_stage("sample", lambda: sample_folders(src, out, p, shard=shard))
     if summary is None:
-        typer.echo(f"sample: job {shard_index}/{shard_count} done -> {out}")
+        typer.echo(f"sample: job {index}/{count} done -> {out}")
     else:
         _echo_summary(out, summary)
 

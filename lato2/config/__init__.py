@@ -10,6 +10,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from lato2.config.base import Section
 from lato2.config.data import DataConfig
+from lato2.config.executor import ExecutorConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
 from lato2.config.metrics import MetricsConfig
@@ -37,6 +38,7 @@ class Params(Section):
     data: DataConfig = DataConfig()
     vvae: VVAEConfig = VVAEConfig()
     tvae: TVAEConfig = TVAEConfig()
+    executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:
