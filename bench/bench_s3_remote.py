@@ -71,6 +71,7 @@ def build(work: Path, train_steps: int, stages: list[str]) -> Path:
     for model in ("vvae", "tvae"):
         params[model]["train"]["max_steps"] = train_steps
         params[model]["train"]["checkpoint_every"] = train_steps
+        params[model]["train"]["warmup_steps"] = 0
     (proj / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     t0 = time.perf_counter()
     dvc("repro", *stages, cwd=proj)
