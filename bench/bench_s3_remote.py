@@ -120,7 +120,10 @@ def main() -> None:
                     sh(["git", "clone", "-q", str(proj), str(clone)], work)
                     shutil.copy2(proj / ".dvc" / "config.local", clone / ".dvc" / "config.local")
                     times[f"{kind} pull"].append(_timed_dvc("pull", "-r", f"{kind}{r}", cwd=clone))
-                    if _tree(clone / "build") != want:
+                    got = _tree(clone / "build")  # the builder's build/ also holds untracked files
+                    if any(want.get(k) != v for k, v in got.items()) or "up to date" not in dvc(
+                        "status", cwd=clone
+                    ):
                         raise SystemExit(f"{kind} pull is not byte-identical")
                     shutil.rmtree(clone)
             s3.disable_auth()

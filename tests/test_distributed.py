@@ -103,6 +103,7 @@ def boxes(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 # ------------------------------------------------------------------------------ byte identity
+@pytest.mark.slow
 def test_ingest_on_dask_is_byte_identical_to_local(
     corpus: Path, cluster: str, tmp_path: Path
 ) -> None:
@@ -117,6 +118,7 @@ def test_ingest_on_dask_is_byte_identical_to_local(
         assert _tree(out) == want, n
 
 
+@pytest.mark.slow
 def test_sample_on_dask_is_byte_identical_to_local(
     boxes: Path, cluster: str, tmp_path: Path
 ) -> None:
@@ -216,6 +218,7 @@ def test_worker_killed_without_retries_names_the_shard(boxes: Path, tmp_path: Pa
 
 
 # ------------------------------------------------------------------------------ CLI
+@pytest.mark.slow
 def test_cli_executor_dask(corpus: Path, cluster: str, tmp_path: Path) -> None:
     from pipeline.cli import app
 
@@ -282,7 +285,10 @@ def test_dvc_repro_on_dask_via_params_reruns_nothing_and_matches(tmp_path: Path)
     `dvc repro` of ingest and sample on dask records the same output hashes as local."""
     from tests.e2e_project import dvc, make_project
 
-    proj = make_project(tmp_path / "proj", {"ingest": {"workers": 2}, "sample": {"workers": 2}})
+    proj = make_project(
+        tmp_path / "proj",
+        {"ingest": {"workers": 2}, "synth": {"count": 2}, "sample": {"workers": 2}},
+    )
     dvc("repro", "ingest", "synth", "sample", cwd=proj)
     lock = (proj / "dvc.lock").read_bytes()
     params = yaml.safe_load((proj / "params.yaml").read_text())
