@@ -64,6 +64,11 @@ def _tree(root: Path) -> dict[str, bytes]:
     return {p.relative_to(root).as_posix(): p.read_bytes() for p in root.rglob("*") if p.is_file()}
 
 
+def _objects(repo: Path) -> set[str]:
+    cache = repo / ".dvc" / "cache" / "files"
+    return {p.relative_to(cache).as_posix() for p in cache.rglob("*") if p.is_file()}
+
+
 def build(work: Path, train_steps: int, stages: list[str]) -> Path:
     proj = work / "proj"
     sh(["git", "clone", "-q", str(ROOT), str(proj)], work)
@@ -94,8 +99,8 @@ def main() -> None:
     try:
         proj = build(work, args.train_steps, args.stages)
         cache = proj / ".dvc" / "cache" / "files"
-        objs = [p for p in cache.rglob("*") if p.is_file()]
-        mb = sum(p.stat().st_size for p in objs) / 2**20
+        objs = _objects(proj)
+        mb = sum((cache / o).stat().st_size for o in objs) / 2**20
         print(f"artifacts: {len(objs)} cache objects, {mb:.1f} MiB", flush=True)
         want = _tree(proj / "build")
         times: dict[str, list[float]] = {
@@ -115,16 +120,19 @@ def main() -> None:
                 ):
                     dvc("remote", "modify", "--local", f"s3{r}", opt, val, cwd=proj)
                 for kind in ("folder", "s3"):
-                    times[f"{kind} push"].append(_timed_dvc("push", "-r", f"{kind}{r}", cwd=proj))
+                    times[f"{kind} push"].append(
+                        _timed_dvc("push", "-r", f"{kind}{r}", *args.stages, cwd=proj)
+                    )
                     clone = work / f"clone_{kind}{r}"
                     sh(["git", "clone", "-q", str(proj), str(clone)], work)
                     shutil.copy2(proj / ".dvc" / "config.local", clone / ".dvc" / "config.local")
-                    times[f"{kind} pull"].append(_timed_dvc("pull", "-r", f"{kind}{r}", cwd=clone))
+                    times[f"{kind} pull"].append(
+                        _timed_dvc("pull", "-r", f"{kind}{r}", *args.stages, cwd=clone)
+                    )
                     got = _tree(clone / "build")  # the builder's build/ also holds untracked files
-                    if any(want.get(k) != v for k, v in got.items()) or "up to date" not in dvc(
-                        "status", cwd=clone
-                    ):
-                        raise SystemExit(f"{kind} pull is not byte-identical")
+                    bad = sorted(k for k, v in got.items() if want.get(k) != v)
+                    if bad or _objects(clone) != _objects(proj):  # checkpoints/, live/: not cached
+                        raise SystemExit(f"{kind} pull is not byte-identical: {bad[:5]}")
                     shutil.rmtree(clone)
             s3.disable_auth()
         best = {k: min(v) for k, v in times.items()}
