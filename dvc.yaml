@@ -8,6 +8,7 @@ stages:
       - data/raw
       - lato2/__init__.py
       - lato2/config
+      - lato2/distributed
       - lato2/mesh
       - lato2/utils
       - pipeline/common.py
@@ -52,6 +53,7 @@ stages:
       - lato2/__init__.py
       - lato2/config
       - lato2/data
+      - lato2/distributed
       - lato2/grid.py
       - lato2/mesh
       - lato2/utils
@@ -87,6 +89,7 @@ stages:
       - lato2/utils
       - lato2/vvae
       - pipeline/common.py
+      - pipeline/ddp.py
       - pipeline/vvae.py
     params:
       - seed
@@ -114,6 +117,7 @@ stages:
       - lato2/__init__.py
       - lato2/config
       - lato2/data
+      - lato2/flow
       - lato2/grid.py
       - lato2/mesh
       - lato2/metrics
@@ -123,6 +127,7 @@ stages:
       - lato2/tvae
       - lato2/utils
       - pipeline/common.py
+      - pipeline/ddp.py
       - pipeline/tvae.py
     params:
       - seed
@@ -194,12 +199,15 @@ stages:
       - lato2/mesh
       - lato2/metrics
       - lato2/nn
+      - lato2/sparse
       - lato2/tflow
       - lato2/topology
       - lato2/train
       - lato2/tvae
       - lato2/utils
+      - lato2/vvae
       - pipeline/common.py
+      - pipeline/ddp.py
       - pipeline/tflow.py
     params:
       - seed

@@ -14,9 +14,9 @@ from pipeline.common import (
     SplitOpt,
     StoreOpt,
     params_or_exit,
-    relaunch_ddp,
     run_stage,
 )
+from pipeline.ddp import relaunch_ddp
 
 TVAEOpt = Annotated[Path, typer.Option("--tvae", help="T-VAE model directory (its decoder)")]
 StepsOpt = Annotated[int | None, typer.Option("--steps", min=1, help="sampler steps")]

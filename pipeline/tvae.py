@@ -16,9 +16,9 @@ from pipeline.common import (
     SplitOpt,
     StoreOpt,
     params_or_exit,
-    relaunch_ddp,
     run_stage,
 )
+from pipeline.ddp import relaunch_ddp
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from imports import ROOT, closure, module_file
 
 STAGES = yaml.safe_load((ROOT / "dvc.yaml").read_text())["stages"]

@@ -10,6 +10,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from lato2.config.base import Section
 from lato2.config.data import DataConfig
+from lato2.config.executor import ExecutorConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
 from lato2.config.latents import LatentsConfig
@@ -41,6 +42,7 @@ class Params(Section):
     tvae: TVAEConfig = TVAEConfig()
     latents: LatentsConfig = LatentsConfig()
     tflow: TFlowConfig = TFlowConfig()
+    executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")
     def _grids(self) -> Params:
