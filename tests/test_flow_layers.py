@@ -57,3 +57,32 @@ def test_sincos_3d_codes_are_distinct_per_cell() -> None:
     code = sincos_3d(pos, 20)  # 3 frequencies per axis, 2 zero channels
     assert code.shape == (64, 20) and torch.equal(code[:, 18:], torch.zeros(64, 2))
     assert torch.cdist(code, code).fill_diagonal_(1.0).min() > 1e-2
+
+
+def test_neighbour_attention_equals_masked_dense_attention() -> None:
+    import torch.nn.functional as F
+
+    from lato2.nn.layers import attend
+    from lato2.nn.masks import NeighbourMask
+
+    g = torch.Generator().manual_seed(0)
+    b, h, n, d, k = 2, 3, 20, 8, 5
+    q, kk, v = (torch.randn(b, h, n, d, generator=g) for _ in range(3))
+    idx = torch.stack(
+        [torch.stack([torch.randperm(n, generator=g)[:k] for _ in range(n)]) for _ in range(b)]
+    )
+    ok = torch.rand(b, n, k, generator=g) > 0.2
+    ok[..., 0] = True
+    m = NeighbourMask(idx, ok)
+    ref = F.scaled_dot_product_attention(q, kk, v, attn_mask=m.rows(0, n))
+    torch.testing.assert_close(attend(q, kk, v, m, 4096), ref, atol=1e-5, rtol=0)
+    x = torch.rand(1, 30, 3, generator=g)
+    valid = torch.ones(1, 30, dtype=torch.bool)
+    valid[0, 25:] = False
+    knn = NeighbourMask.knn(x, valid, 6)
+    assert (knn.idx[0, :25, 0] == torch.arange(25)).all()  # oneself first
+    assert (knn.idx[0, :25][knn.ok[0, :25]] < 25).all()  # never a padding key
+    d = torch.cdist(x[0, :25], x[0, :25])
+    assert torch.equal(
+        knn.idx[0, :25].sort(1).values, d.topk(6, largest=False).indices.sort(1).values
+    )

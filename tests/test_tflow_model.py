@@ -107,9 +107,10 @@ def test_fresh_model_trains_from_the_zero_init() -> None:
     assert m.blocks[0].ada.weight.abs().sum() > 0  # the gates left zero: the blocks learn too
 
 
-@pytest.mark.parametrize("case", ["cg", "occupancy None", "config cg off"])
+@pytest.mark.parametrize("case", ["cg", "occupancy None", "config cg off", "knn attention"])
 def test_permuting_vertices_permutes_the_velocity(case: str) -> None:
-    m = make(cg=case != "config cg off")
+    extra = {"attention": "knn", "attn_k": 5} if case == "knn attention" else {}
+    m = make(cg=case != "config cg off", **extra)
     meshes = [mesh(12, 3)]
     z, x, valid = pad_batch(meshes)
     occ = None if case == "occupancy None" else occ_of(meshes)
@@ -121,8 +122,9 @@ def test_permuting_vertices_permutes_the_velocity(case: str) -> None:
     assert out[0].std(0).min() > 1e-3  # vertices get different velocities: not trivially equal
 
 
-def test_a_mesh_is_unaffected_by_its_batch_and_its_padding() -> None:
-    m = make()
+@pytest.mark.parametrize("attention", ["full", "knn"])
+def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(attention: str) -> None:
+    m = make(attention=attention, attn_k=5)
     a = mesh(7, 5)
     za, xa, va = pad_batch([a])
     t = torch.tensor([0.6, 0.2])
@@ -277,3 +279,22 @@ def test_query_chunked_attention_matches_dense() -> None:
     z, x, valid = pad_batch(meshes)
     args = (z, torch.tensor([0.1, 0.9]), x, valid, occ_of(meshes), torch.tensor([True, False]))
     torch.testing.assert_close(chunked(*args), dense(*args), atol=1e-5, rtol=0)
+
+
+def test_knn_attention_sees_only_each_vertexs_neighbours() -> None:
+    """Moving a vertex far from vertex 0's neighbourhood changes vertex 0's velocity under
+    full attention but not under kNN attention (c_g off, so nothing else carries it)."""
+    z, x = mesh(12, 9)
+    x = x * 0.2
+    out = {}
+    for attention in ("full", "knn"):
+        m = make(attention=attention, attn_k=4, cg=False)
+        far = x.clone()
+        d = (x - x[0]).norm(dim=1)
+        j = int(d.argmax())  # the farthest vertex from vertex 0: never among its 4 nearest
+        far[j] = far[j] + 0.05 * (x[j] - x[0]) / d[j]
+        valid = torch.ones(1, 12, dtype=torch.bool)
+        t = torch.tensor([0.5])
+        a, b = m(z[None], t, x[None], valid), m(z[None], t, far[None], valid)
+        out[attention] = float((a[0, 0] - b[0, 0]).abs().max())
+    assert out["knn"] == 0.0 and out["full"] > 1e-4, out

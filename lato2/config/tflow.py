@@ -35,6 +35,10 @@ class TFlowConfig(Section):
     # per-vertex topology latent: must equal tvae.latent_dim (the stage checks)
     latent_dim: int = Field(48, ge=1)
     qk_norm: bool = True  # the paper's RMSNorm on queries and keys
+    # self-attention over all vertices (the paper's), or over each vertex's attn_k nearest:
+    # O(N k) instead of O(N^2), and a locality prior for connectivity
+    attention: Literal["full", "knn"] = "full"
+    attn_k: int = Field(32, ge=1)
     time_freq_dim: int = Field(256, ge=2)  # sinusoids of t*1000 before the timestep MLP
     # coarse geometric context c_g = 3DCNN(S) through cross-attention; off = null token only
     cg: bool = True

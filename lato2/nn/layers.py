@@ -12,7 +12,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lato2.nn.masks import AttnMask
+from lato2.nn.masks import AttnMask, NeighbourMask
 
 RopeAngles = tuple[Tensor, Tensor]  # cos, sin from `Rope3D.angles`
 
@@ -71,7 +71,10 @@ class Rope3D(nn.Module):
 
 def attend(q: Tensor, k: Tensor, v: Tensor, mask: AttnMask | None, max_dense_n: int) -> Tensor:
     """SDPA over ``[B,H,N,D]``; above ``max_dense_n`` tokens, query rows go in chunks so the
-    mask never exceeds ``max_dense_n^2`` entries per mesh and head-group."""
+    mask never exceeds ``max_dense_n^2`` entries per mesh and head-group. A `NeighbourMask`
+    takes the gathered O(N K) path (`neighbour_attend`)."""
+    if isinstance(mask, NeighbourMask):
+        return neighbour_attend(q, k, v, mask)
     n = q.shape[-2]
     if n <= max_dense_n:
         m = mask.rows(0, n) if mask is not None else None
@@ -83,6 +86,25 @@ def attend(q: Tensor, k: Tensor, v: Tensor, mask: AttnMask | None, max_dense_n: 
         m = mask.rows(r0, r1) if mask is not None else None
         outs.append(F.scaled_dot_product_attention(q[..., r0:r1, :], k, v, attn_mask=m))
     return torch.cat(outs, dim=-2)
+
+
+def neighbour_attend(q: Tensor, k: Tensor, v: Tensor, mask: NeighbourMask) -> Tensor:
+    """Attention of each query over its K listed keys. Keys and values are gathered with
+    `index_select` (whose backward sums in a fixed order: see ARCHITECTURE.md), scores and
+    mixing are batched matmuls."""
+    b, h, n, d = q.shape
+    kk = mask.idx.shape[2]
+    flat = (mask.idx + torch.arange(b, device=q.device)[:, None, None] * n).reshape(-1)
+
+    def gather(x: Tensor) -> Tensor:  # [B,H,N,D] -> [B,H,N,K,D]
+        rows = x.transpose(1, 2).reshape(b * n, h * d).index_select(0, flat)
+        return rows.view(b, n, kk, h, d).permute(0, 3, 1, 2, 4)
+
+    kg, vg = gather(k), gather(v)
+    scores = (q.unsqueeze(-2) @ kg.transpose(-1, -2)).squeeze(-2) / math.sqrt(d)  # [B,H,N,K]
+    scores = scores.masked_fill(~mask.ok[:, None], float("-inf"))
+    attn = torch.softmax(scores, dim=-1).nan_to_num(0.0)  # a query with no key gets 0
+    return (attn.unsqueeze(-2) @ vg).squeeze(-2)
 
 
 class Attention(nn.Module):

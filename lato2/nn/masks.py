@@ -72,3 +72,45 @@ class AdjacencyMask(AttnMask):
         e = self.directed[lo:hi]
         m[e[:, 0], 0, e[:, 1] - r0, e[:, 2]] = True
         return m
+
+
+class NeighbourMask(AttnMask):
+    """Each query attends to its own ``K`` listed keys only: ``idx [B,N,K]`` (key positions in
+    its mesh) with ``ok [B,N,K]`` marking real ones. `lato2.nn.layers.attend` then gathers
+    those K keys instead of scoring all N, so attention costs O(N K), not O(N^2): the
+    kNN attention of point transformers, for a flow over large vertex sets."""
+
+    def __init__(self, idx: Tensor, ok: Tensor) -> None:
+        if idx.dim() != 3 or ok.shape != idx.shape or ok.dtype != torch.bool:
+            raise ValueError("idx must be [B,N,K] and ok a bool tensor of the same shape")
+        self.idx, self.ok = idx.long(), ok
+
+    def rows(self, r0: int, r1: int) -> Tensor:
+        b, n, _ = self.idx.shape
+        m = torch.zeros(b, 1, r1 - r0, n, dtype=torch.bool, device=self.idx.device)
+        bi = torch.arange(b, device=m.device)[:, None, None].expand(-1, r1 - r0, self.idx.shape[2])
+        qi = torch.arange(r1 - r0, device=m.device)[None, :, None].expand_as(bi)
+        keep = self.ok[:, r0:r1]
+        m[bi[keep], 0, qi[keep], self.idx[:, r0:r1][keep]] = True
+        return m
+
+    @classmethod
+    def knn(cls, x: Tensor, valid: Tensor, k: int, chunk: int = 2048) -> NeighbourMask:
+        """Each valid point's ``k`` nearest valid points of its mesh, itself included (by
+        brute force in row chunks, memory ``chunk x N``). Ties break by index (topk on a
+        fixed input is deterministic); padding rows keep only themselves."""
+        b, n, _ = x.shape
+        k = max(1, min(k, n))
+        idx = torch.zeros(b, n, k, dtype=torch.long, device=x.device)
+        dist = torch.empty(b, n, k, device=x.device)
+        xf = x.detach().float()
+        for r0 in range(0, n, chunk):
+            r1 = min(n, r0 + chunk)
+            d = torch.cdist(xf[:, r0:r1], xf)
+            d.masked_fill_(~valid[:, None, :], float("inf"))
+            rows = torch.arange(r0, r1, device=x.device)
+            d[:, rows - r0, rows] = -1.0  # oneself first, even at a duplicate position
+            dist[:, r0:r1], idx[:, r0:r1] = d.topk(k, dim=2, largest=False)
+        ok = torch.isfinite(dist) & valid[:, :, None]
+        ok[..., 0] = True  # every row sees itself, so no row is empty
+        return cls(idx, ok)

@@ -24,9 +24,9 @@ from lato2.config.tflow import TFlowConfig
 from lato2.nn.flow_block import FlowBlock
 from lato2.nn.io import register_model
 from lato2.nn.layers import Rope3D
-from lato2.nn.masks import KeyPaddingMask
+from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.timestep import TimestepEmbed
-from lato2.nn.vertex_embed import VertexEmbed, quantize
+from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.tflow.context import GeoContext
 
 
@@ -69,7 +69,10 @@ class TFlow(nn.Module):
         x = self.z_in(z_t.masked_fill(pad, 0.0)) + self.pos_embed(ij)
         cond = self.t_embed(t)
         ctx, ctx_mask = self.context(occupancy, drop_cg, x.shape[0])
-        mask = None if bool(valid.all()) else KeyPaddingMask(valid)
+        if c.attention == "knn":
+            mask: AttnMask | None = NeighbourMask.knn(dequantize(ij, c.bins), valid, c.attn_k)
+        else:
+            mask = None if bool(valid.all()) else KeyPaddingMask(valid)
         cs = self.rope.angles(ij) if self.rope is not None else None
         for blk in self.blocks:
             x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
