@@ -195,7 +195,7 @@ latents:
 # T-Flow: velocity network over per-vertex T-VAE latents (lato2 train-tflow). The paper gives
 # no sizes; these are CPU-scale, the paper profile takes TRELLIS-like ones.
 tflow:
-  width: 128
+  width: 96
   heads: 4
   depth: 4
   mlp_ratio: 4.0
@@ -205,16 +205,18 @@ tflow:
   rope_base: 10000.0
   latent_dim: 48  # = tvae.latent_dim
   qk_norm: true
+  attention: full  # or knn: each vertex attends to its attn_k nearest
+  attn_k: 32
   time_freq_dim: 256
   cg: true
   cg_res: 16  # = grid.latent_res
   cg_channels: 32
-  cg_tokens_res: 8
+  cg_tokens_res: 4
   cg_dropout: 0.1
   dense_mask_max_n: 4096
   num_threads: 1
   max_vertices: 1024
-  token_budget: 2048
+  token_budget: 1024
   t_distribution: logit_normal
   t_mean: 0.0
   t_std: 1.0
@@ -223,17 +225,17 @@ tflow:
   plot_meshes: 4
   objective: flow
   train:
-    lr: 0.001
+    lr: 0.002
     weight_decay: 0.0
     betas: [0.9, 0.999]
     batch_size: 2
     grad_clip: 1.0
     ema: 0.0
     schedule: cosine
-    warmup_steps: 50
+    warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 1500
-    checkpoint_every: 250
+    max_steps: 800
+    checkpoint_every: 200
     log_every: 10
     eval_every: 0
     num_workers: 0
