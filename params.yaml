@@ -243,5 +243,5 @@ tflow:
     amp: bf16
     device: auto
     procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
-    ddp_find_unused: false
+    ddp_find_unused: true  # a sample with c_g dropped leaves the context CNN unused
     progress: true
