@@ -7,70 +7,27 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from tiny import TINY_PARAMS, tiny_project
 from typer.testing import CliRunner
 
 from lato2.config import Params, parse_params
-from lato2.config.tvae import TVAEConfig
-from lato2.config.vvae import VVAEConfig
 from lato2.data import open_latents
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import open_store
-from lato2.data.store_write import sample_folders
 from lato2.latents.stage import cache_latents
-from lato2.mesh.normalize import normalize
-from lato2.mesh.obj import load_obj, save_obj
-from lato2.nn.io import save_model
 from lato2.tvae.batch import collate_meshes
-from lato2.tvae.model import TVAE
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs
-from lato2.vvae.model import VVAE
 from pipeline.cli import app
-
-RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
-MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
-VTINY = dict(
-    point_width=16, enc_base_channels=16, enc_max_channels=32, width=32, heads=2,
-    enc_depth=1, dec_depth=1, dec_base_channels=16, dec_max_channels=32, cross_heads=2,
-    latent_channels=8,
-)  # fmt: skip
-TTINY = dict(width=32, heads=2, enc_depth=2, dec_depth=1, fourier_width=24, edge_hidden=16)
 
 
 def _params() -> Params:
-    return parse_params(
-        {
-            "seed": 3,
-            "sample": {"num_points": 512, "workers": 1, "meshes_per_shard": 2},
-            "grid": {"fine_res": 32, "latent_res": 8},
-            "split": {"val_fraction": 0.34, "test_fraction": 0.0, "salt": "a"},
-            "vvae": VTINY,
-            "tvae": {**TTINY, "latent_dim": 6},
-            "latents": {"meshes_per_shard": 2},
-        }
-    )
+    return parse_params({**TINY_PARAMS, "latents": {"meshes_per_shard": 2}})
 
 
 @pytest.fixture(scope="module")
 def setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]:
-    root = tmp_path_factory.mktemp("latents")
-    src = root / "src"
-    (src / "meshes").mkdir(parents=True)
-    for n in MESHES:
-        save_obj(src / "meshes" / f"{n}.obj", normalize(load_obj(RAW / f"{n}.obj")))
-    (src / "manifest.csv").write_text(
-        "id,source,status\n" + "".join(f"{n},test,ok\n" for n in MESHES)
-    )
-    p = _params()
-    sample_folders([src], root / "store", p)
-    torch.manual_seed(0)
-    vvae = VVAE(VVAEConfig(**VTINY), 32, 8)
-    tvae = TVAE(TVAEConfig(**TTINY, latent_dim=6))
-    with torch.no_grad():  # random, non-zero latent projections: the means carry content
-        for m in (vvae, tvae):
-            m.to_latent.weight.normal_(std=0.3)
-    save_model(vvae, root / "vvae")
-    save_model(tvae, root / "tvae")
-    return root / "store", root / "vvae", root / "tvae"
+    # random, non-zero latent projections: the cached means carry content
+    return tiny_project(tmp_path_factory.mktemp("latents"), _params(), latent_std=0.3)
 
 
 def test_cache_holds_each_meshs_posterior_means(

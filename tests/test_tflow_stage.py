@@ -9,17 +9,15 @@ import numpy as np
 import pytest
 import torch
 import yaml
+from tiny import RAW, TINY_PARAMS, tiny_project
 from typer.testing import CliRunner
 
 from lato2.config import Params, parse_params
 from lato2.config.tflow import TFlowConfig
 from lato2.config.tvae import TVAEConfig
-from lato2.config.vvae import VVAEConfig
-from lato2.data.store_write import sample_folders
 from lato2.latents.stage import cache_latents
 from lato2.mesh.normalize import normalize
-from lato2.mesh.obj import load_obj, save_obj
-from lato2.nn.io import save_model
+from lato2.mesh.obj import load_obj
 from lato2.tflow.data import FlowMesh, collate_flow, make_packs
 from lato2.tflow.loss import tflow_loss
 from lato2.tflow.model import TFlow
@@ -28,18 +26,9 @@ from lato2.tflow.stage import train_tflow
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.loss import model_loss
 from lato2.tvae.model import TVAE
-from lato2.vvae.model import VVAE
 from pipeline.cli import app
 
-RAW = Path(__file__).resolve().parents[1] / "data" / "raw"
-MESHES = ("oded_fish_control_mesh", "oded_spot_control_mesh", "quaternius_animals_red_fox")
 FTINY = dict(width=32, heads=2, depth=2, fourier_width=12, cg_channels=8, cg_tokens_res=4)
-TTINY = dict(width=32, heads=2, enc_depth=2, dec_depth=1, fourier_width=24, edge_hidden=16)
-VTINY = dict(
-    point_width=16, enc_base_channels=16, enc_max_channels=32, width=32, heads=2,
-    enc_depth=1, dec_depth=1, dec_base_channels=16, dec_max_channels=32, cross_heads=2,
-    latent_channels=8,
-)  # fmt: skip
 
 
 def test_packs_respect_the_token_budget_and_cover_every_mesh() -> None:
@@ -151,12 +140,7 @@ def test_sampling_is_deterministic_per_seed_and_key() -> None:
 def _params() -> Params:
     return parse_params(
         {
-            "seed": 3,
-            "sample": {"num_points": 512, "workers": 1, "meshes_per_shard": 2},
-            "grid": {"fine_res": 32, "latent_res": 8},
-            "split": {"val_fraction": 0.34, "test_fraction": 0.0, "salt": "a"},
-            "vvae": VTINY,
-            "tvae": {**TTINY, "latent_dim": 6},
+            **TINY_PARAMS,
             "tflow": {
                 **FTINY, "latent_dim": 6, "cg_res": 8, "steps": 4, "plot_meshes": 1,
                 "train": {"max_steps": 3, "batch_size": 1, "warmup_steps": 0,
@@ -167,18 +151,8 @@ def _params() -> Params:
 
 
 def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
-    src = tmp_path / "src"
-    (src / "meshes").mkdir(parents=True)
-    for n in MESHES:
-        save_obj(src / "meshes" / f"{n}.obj", normalize(load_obj(RAW / f"{n}.obj")))
-    (src / "manifest.csv").write_text(
-        "id,source,status\n" + "".join(f"{n},test,ok\n" for n in MESHES)
-    )
     p = _params()
-    sample_folders([src], tmp_path / "store", p)
-    torch.manual_seed(0)
-    save_model(VVAE(VVAEConfig(**VTINY), 32, 8), tmp_path / "vvae")
-    save_model(TVAE(TVAEConfig(**TTINY, latent_dim=6)), tmp_path / "tvae")
+    tiny_project(tmp_path, p)
     cache_latents(tmp_path / "store", tmp_path / "vvae", tmp_path / "tvae", tmp_path / "lat", p)
     out = tmp_path / "tflow"
     metrics = train_tflow(tmp_path / "lat", tmp_path / "store", tmp_path / "tvae", out, p)

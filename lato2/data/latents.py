@@ -9,8 +9,7 @@ shard): a half-written or foreign folder fails with one line naming it, not late
 from __future__ import annotations
 
 import json
-import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any, Literal
 
@@ -19,6 +18,7 @@ import zarr
 
 from lato2.data.latent_stats import ArrayLike, denormalize, normalize
 from lato2.data.latents_write import ARRAYS, FORMAT, write_latents
+from lato2.data.sharded import ShardedStore
 from lato2.data.split import SPLITS
 from lato2.utils.atomic import recover
 
@@ -58,7 +58,7 @@ class _Shard:
             raise LatentStoreError(f"{path}: unreadable latent shard ({type(e).__name__})") from e
 
 
-class LatentStore(Sequence[dict[str, Any]]):
+class LatentStore(ShardedStore[_Shard]):
     """Meshes in id order. ``store[i]``: a dict with ``id``, ``split`` (str), ``num_vertices``,
     ``coords`` int32 [C, 3], ``feats`` float32 [C, ch] and ``tfeats`` float32 [V, d] (V = 0
     when the mesh has no T-VAE latent)."""
@@ -82,11 +82,7 @@ class LatentStore(Sequence[dict[str, Any]]):
         for k in range(index["num_shards"]):
             if not (self.path / "shards" / f"{k:05d}" / "zarr.json").is_file():
                 raise LatentStoreError(f"{self.path} is incomplete: shard {k:05d} is missing")
-        self.ids: list[str] = sorted(index["meshes"])
-        self._entries = [index["meshes"][i] for i in self.ids]
-        self._position = {mesh_id: i for i, mesh_id in enumerate(self.ids)}
-        self._shards: dict[int, _Shard] = {}
-        self._pid = os.getpid()
+        self._set_index(index["meshes"], _Shard)
 
     def _check_stats(self, stats: dict[str, Any]) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -102,19 +98,6 @@ class LatentStore(Sequence[dict[str, Any]]):
         for kind in KINDS:
             out[f"{kind}_count"] = int(stats.get(f"{kind}_count", 0))
         return out
-
-    def __len__(self) -> int:
-        return len(self.ids)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:  # type: ignore[override]
-        return self.get(i)
-
-    def position(self, mesh_id: str) -> int:
-        """Index of ``mesh_id`` in this sequence."""
-        return self._position[mesh_id]
-
-    def split(self, i: int) -> str:
-        return self._entries[i]["split"]
 
     def entry(self, i: int) -> dict[str, Any]:
         """Mesh ``i``'s row of index.json (counts, ``has_vvae``/``has_tvae``), no shard read."""
@@ -135,13 +118,6 @@ class LatentStore(Sequence[dict[str, Any]]):
             if (split is None or e["split"] == split) and all(e[f"has_{k}"] for k in need)
         ]
         return np.array(keep, dtype=np.int64)
-
-    def _shard(self, k: int) -> _Shard:
-        if os.getpid() != self._pid:  # forked: zarr handles from the parent are not reusable
-            self._shards, self._pid = {}, os.getpid()
-        if k not in self._shards:
-            self._shards[k] = _Shard(self.path / "shards" / f"{k:05d}")
-        return self._shards[k]
 
     def get(self, i: int, keys: Iterable[str] | None = None) -> dict[str, Any]:
         """Mesh ``i``; ``keys`` restricts the arrays read (of coords, feats, tfeats)."""

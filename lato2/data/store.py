@@ -7,8 +7,7 @@ so one ``SampleStore`` can be handed to DataLoader workers.
 from __future__ import annotations
 
 import json
-import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +15,7 @@ import numpy as np
 import zarr
 
 from lato2.data.record import ARRAYS
+from lato2.data.sharded import ShardedStore
 from lato2.data.split import SPLITS
 from lato2.data.store_index import FORMAT
 from lato2.utils.seeding import rng_for
@@ -32,7 +32,7 @@ class _Shard:
         self.arrays = {n: self.group[n] for n in ARRAYS}
 
 
-class SampleStore(Sequence[dict[str, Any]]):
+class SampleStore(ShardedStore[_Shard]):
     """Meshes in id order. ``store[i]`` is ``store.get(i)``: a dict with ``id``, ``split``
     (str), ``num_vertices`` and every array of ``record.ARRAYS``."""
 
@@ -45,24 +45,7 @@ class SampleStore(Sequence[dict[str, Any]]):
         if index.get("format") != FORMAT:
             raise ValueError(f"{index_file}: format {index.get('format')!r}, expected {FORMAT}")
         self.params: dict[str, Any] = index["params"]
-        self.ids: list[str] = sorted(index["meshes"])
-        self._entries = [index["meshes"][i] for i in self.ids]
-        self._position = {mesh_id: i for i, mesh_id in enumerate(self.ids)}
-        self._shards: dict[int, _Shard] = {}
-        self._pid = os.getpid()
-
-    def __len__(self) -> int:
-        return len(self.ids)
-
-    def __getitem__(self, i: int) -> dict[str, Any]:  # type: ignore[override]
-        return self.get(i)
-
-    def position(self, mesh_id: str) -> int:
-        """Index of ``mesh_id`` in this sequence."""
-        return self._position[mesh_id]
-
-    def split(self, i: int) -> str:
-        return self._entries[i]["split"]
+        self._set_index(index["meshes"], _Shard)
 
     def indices(self, split: str | None = None) -> np.ndarray:
         """Positions of the meshes of ``split`` ('train', 'val', 'test'; None: all)."""
@@ -81,13 +64,6 @@ class SampleStore(Sequence[dict[str, Any]]):
         if not idx:
             raise ValueError(f"{self.path} has no meshes in split {split or 'all'!r}")
         return idx
-
-    def _shard(self, k: int) -> _Shard:
-        if os.getpid() != self._pid:  # forked: zarr handles from the parent are not reusable
-            self._shards, self._pid = {}, os.getpid()
-        if k not in self._shards:
-            self._shards[k] = _Shard(self.path / "shards" / f"{k:05d}")
-        return self._shards[k]
 
     def get(
         self,

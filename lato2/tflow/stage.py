@@ -13,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch.distributed as dist
 
 from lato2.config import Params
 from lato2.data.latents import open_latents
@@ -27,8 +26,8 @@ from lato2.tflow.loss import loss_fn
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, structure_of
 from lato2.topology.faces import recover_faces
-from lato2.train import fit
 from lato2.train.rng import seed_all
+from lato2.train.stage_fit import fit_stage
 from lato2.tvae.evaluate import mean_scores
 from lato2.tvae.model import TVAE
 from lato2.tvae.plot import wireframe_png
@@ -89,17 +88,15 @@ def _train(
     )
     stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
-    result = fit(
+    result = fit_stage(
         TFlow(cfg),
         data,
         loss_fn,
         cfg.train,
         out,
         collate_fn=collate_packs(cfg.cg_res),
-        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
-        restart_finished=True,
     )
-    if dist.is_initialized() and dist.get_rank() != 0:
+    if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     stats.save(out)
     results = evaluate_meshes(result.model, tvae, stats, store, val, params)

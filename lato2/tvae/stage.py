@@ -18,7 +18,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset
 
@@ -28,8 +27,9 @@ from lato2.config.tvae import TVAEConfig
 from lato2.data.store import SampleStore, open_store
 from lato2.metrics.threshold import spread
 from lato2.nn.io import load_checked, save_model
-from lato2.train import LossFn, fit
+from lato2.train import LossFn
 from lato2.train.rng import seed_all
+from lato2.train.stage_fit import fit_stage
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.calibrate import calibrate_threshold
 from lato2.tvae.evaluate import evaluate_meshes, mean_scores
@@ -125,18 +125,16 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         return mean_scores(evaluate_meshes(net, store, val, params))
 
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
-    result = fit(
+    result = fit_stage(
         TVAE(cfg),
         data,
         make_loss_fn(cfg),
         cfg.train,
         out,
         collate_fn=collate_items,
-        eval_fn=eval_fn if cfg.train.eval_every else None,
-        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
-        restart_finished=True,
+        eval_fn=eval_fn,
     )
-    if dist.is_initialized() and dist.get_rank() != 0:
+    if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     model = result.model
     if result.steps_per_s:

@@ -12,7 +12,6 @@ from pathlib import Path
 from typing import Any
 
 import torch
-import torch.distributed as dist
 from torch import nn
 
 from lato2.config import Params
@@ -20,8 +19,8 @@ from lato2.data.dataset import collate
 from lato2.data.store import open_store
 from lato2.metrics.threshold import spread
 from lato2.nn.io import load_checked, save_model
-from lato2.train import fit
 from lato2.train.rng import seed_all
+from lato2.train.stage_fit import fit_stage
 from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
@@ -58,18 +57,16 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         return mean_scores(evaluate_meshes(net, store, val))
 
     train = train_dataset(store, params.data.use_synthetic)
-    result = fit(
+    result = fit_stage(
         model,
         train,
         loss_fn,
         cfg.train,
         out,
         collate_fn=collate,
-        eval_fn=eval_fn if cfg.train.eval_every else None,
-        restart_on_mismatch=True,  # `dvc exp run -S ...` must retrain, not fail
-        restart_finished=True,
+        eval_fn=eval_fn,
     )
-    if dist.is_initialized() and dist.get_rank() != 0:
+    if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     model = result.model
     if cfg.calibrate_meshes:
