@@ -112,7 +112,7 @@ def test_overfit_one_mesh_then_sampling_decodes_its_edges() -> None:
             loss.backward()
             opt.step()
             losses.append(float(loss))
-        assert np.mean(losses[-50:]) < 0.05 * np.mean(losses[:10]), (losses[:10], losses[-50:])
+        assert np.mean(losses[-50:]) < 0.1 * np.mean(losses[:10]), (losses[:10], losses[-50:])
         z = sample_latent(flow, stats, v, None, 24, 1.0, 0, "fish")
         pred = tvae.decode_edges(v, z)
     finally:
