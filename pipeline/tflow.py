@@ -121,22 +121,12 @@ def connect(
 ) -> None:
     """A polygon mesh for any vertex set: the vertices are normalised into the model's frame,
     connected, and the mesh is mapped back to their frame."""
+    from lato2.tflow.stage import connect_file
+
     p = params_or_exit(params)
 
     def work() -> tuple[int, int]:
-        from lato2.mesh.normalize import bbox_transform
-        from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
-        from lato2.tflow.stage import connect as connect_vertices
-
-        if out.suffix.lower() not in MESH_FORMATS:
-            raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
-        pts, _ = load_points(vertices)
-        if len(pts) < 3:
-            raise ValueError(f"{vertices}: {len(pts)} vertices; a mesh needs at least 3")
-        centre, scale = bbox_transform(pts, str(vertices))
-        mesh = connect_vertices((pts - centre) / scale, tflow, tvae, p, steps, seed)
-        save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
-        return len(pts), mesh.num_faces
+        return connect_file(vertices, out, tflow, tvae, p, steps, seed)
 
     nv, nf = run_stage("connect", work, _errors())
     typer.echo(f"connect: {nv} vertices, {nf} faces -> {out}")

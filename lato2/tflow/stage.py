@@ -17,6 +17,8 @@ import numpy as np
 from lato2.config import Params
 from lato2.data.latents import open_latents
 from lato2.data.store import SampleStore, open_store
+from lato2.mesh.normalize import bbox_transform
+from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import evaluate_anchor
@@ -176,3 +178,27 @@ def connect(
     e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     faces = recover_faces(v.astype(np.float64), e, p, params.topo.max_face_sides, params.topo)
     return PolyMesh.from_polygons(v.astype(np.float64), faces)
+
+
+def connect_file(
+    vertices_path: str | Path,
+    out: str | Path,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> tuple[int, int]:
+    """`lato2 connect`: read a vertex set (PLY, OBJ, XYZ, NPY), normalise it into the model's
+    frame, `connect` it, and write the mesh (OBJ with polygons, PLY or GLB) back in the input's
+    frame. Returns (vertices, faces). Nothing is written on an error."""
+    out = Path(out)
+    if out.suffix.lower() not in MESH_FORMATS:
+        raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
+    pts, _ = load_points(vertices_path)
+    if len(pts) < 3:
+        raise ValueError(f"{vertices_path}: {len(pts)} vertices; a mesh needs at least 3")
+    centre, scale = bbox_transform(pts, str(vertices_path))
+    mesh = connect((pts - centre) / scale, tflow_dir, tvae_dir, params, steps, seed)
+    save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
+    return len(pts), mesh.num_faces
