@@ -19,6 +19,7 @@ _TVAE_TRAIN = TrainConfig(
     min_lr_ratio=0.05,
     checkpoint_every=300,
     log_every=10,
+    procs=0,  # one DDP process per core, as params.yaml
 )
 
 
