@@ -9,7 +9,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from lato2.config.base import Section
+from lato2.config.base import Section, check_transformer
 from lato2.config.train import TrainConfig
 
 _TFLOW_TRAIN = TrainConfig(
@@ -69,12 +69,7 @@ class TFlowConfig(Section):
 
     @model_validator(mode="after")
     def _shapes(self) -> TFlowConfig:
-        if self.fourier_width % 6:
-            raise ValueError("fourier_width must be a multiple of 6 (3 axes x sin/cos)")
-        if self.width % self.heads:
-            raise ValueError("width must be divisible by heads")
-        if self.rope and self.width // self.heads < 6:
-            raise ValueError("rope needs width/heads >= 6")
+        check_transformer(self.fourier_width, self.width, self.heads, self.rope)
         if self.time_freq_dim % 2:
             raise ValueError("time_freq_dim must be even (sin/cos pairs)")
         if self.token_budget < self.max_vertices:
