@@ -224,6 +224,14 @@ tflow:
   rescale: 1.0
   plot_meshes: 4
   objective: flow
+  # sketch (CPU scale): the network scores candidate pairs and predicts the clean latent
+  # through the T-VAE's offset-sketch basis; velocity: the paper's direct v output
+  parametrisation: sketch
+  edge_weight: 1.0
+  pair_k: 32
+  edge_hidden: 128
+  edge_depth: 2
+  sketch_threshold: 0.4
   train:
     lr: 0.002
     weight_decay: 0.0

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +19,8 @@ from lato2.config.tvae import TVAEConfig
 from lato2.latents.stage import cache_latents
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj
-from lato2.tflow.data import FlowMesh, collate_flow, make_packs
+from lato2.tflow.basis import latent_basis
+from lato2.tflow.data import FlowMesh, collate_flow, make_packs, with_basis
 from lato2.tflow.loss import tflow_loss
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, sample_latent
@@ -87,7 +89,8 @@ def _trained_tvae(v: np.ndarray, e: np.ndarray) -> TVAE:
 
 
 @pytest.mark.slow
-def test_overfit_one_mesh_then_sampling_decodes_its_edges() -> None:
+@pytest.mark.parametrize("parametrisation", ["velocity", "sketch"])
+def test_overfit_one_mesh_then_sampling_decodes_its_edges(parametrisation: str) -> None:
     mesh = normalize(load_obj(RAW / "oded_fish_control_mesh.obj"))
     v, e = mesh.vertices.astype(np.float32), mesh.edges()
     threads = torch.get_num_threads()
@@ -98,10 +101,15 @@ def test_overfit_one_mesh_then_sampling_decodes_its_edges() -> None:
             mu = tvae.encode(collate_meshes([(v, e)]))[0][0]
         std = mu.std(0) + 1e-6
         stats = LatentStats(mu.mean(0).numpy(), std.numpy())
-        fm = FlowMesh("fish", v, ((mu - mu.mean(0)) / std).numpy(), np.zeros((0, 3), np.int64))
+        zn = ((mu - mu.mean(0)) / std).numpy()
+        fm = FlowMesh("fish", v, zn, np.zeros((0, 3), np.int64), e)
+        if parametrisation == "sketch":  # the pair weights through the T-VAE's basis
+            k = TFlowConfig().pair_k  # the sampler's basis has the same candidates
+            fm = with_basis(fm, partial(latent_basis, tvae, mean=stats.mean, std=stats.std, k=k))
         torch.manual_seed(0)
         cfg = TFlowConfig(width=64, heads=4, depth=3, fourier_width=24, cg=False,
-                          latent_dim=mu.shape[1], cg_res=8, cg_tokens_res=4)  # fmt: skip
+                          latent_dim=mu.shape[1], cg_res=8, cg_tokens_res=4,
+                          parametrisation=parametrisation)  # fmt: skip
         flow = TFlow(cfg)
         opt = torch.optim.Adam(flow.parameters(), lr=2e-3)
         batch = collate_flow([fm], 8)
@@ -113,13 +121,23 @@ def test_overfit_one_mesh_then_sampling_decodes_its_edges() -> None:
             opt.step()
             losses.append(float(loss))
         assert np.mean(losses[-50:]) < 0.1 * np.mean(losses[:10]), (losses[:10], losses[-50:])
-        z = sample_latent(flow, stats, v, None, 24, 1.0, 0, "fish")
+        z = sample_latent(flow, stats, v, None, 24, 1.0, 0, "fish", tvae)
         pred = tvae.decode_edges(v, z)
+        target = e
+        if parametrisation == "sketch":
+            # its data latent is the basis of the true neighbours among the 32 nearest (the
+            # fish's long edges reach past them); the flow must reproduce that latent's edges
+            data = fm.basis.latent(fm.labels)[0] * std + mu.mean(0)
+            target = tvae.decode_edges(v, data).edges.numpy()
+            assert _f1(target, e) >= 0.9
     finally:
         torch.set_num_threads(threads)
-    found, truth = {tuple(x) for x in pred.edges.tolist()}, {tuple(x) for x in e.tolist()}
-    f1 = 2 * len(found & truth) / (len(found) + len(truth))
-    assert f1 >= 0.99, f1
+    assert _f1(pred.edges.numpy(), target) >= 0.99, _f1(pred.edges.numpy(), target)
+
+
+def _f1(pred: np.ndarray, truth: np.ndarray) -> float:
+    a, b = {tuple(x) for x in pred.tolist()}, {tuple(x) for x in np.asarray(truth).tolist()}
+    return 2 * len(a & b) / (len(a) + len(b))
 
 
 def test_sampling_is_deterministic_per_seed_and_key() -> None:

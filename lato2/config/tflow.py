@@ -57,6 +57,22 @@ class TFlowConfig(Section):
     # flow: the paper's rectified flow. regress: Table 6's deterministic predictor, the same
     # network mapping the vertices straight to the latent (input 0, t = 1, target z)
     objective: Literal["flow", "regress"] = "flow"
+    # what the network outputs. velocity: v directly (the paper). sketch (CPU scale, not in
+    # the paper): one logit per candidate pair (each vertex's K nearest, K = the T-VAE's
+    # sketch_solve_k); the clean latent is those weights through the T-VAE's offset-sketch
+    # basis (lato2/tflow/basis.py) and v = (z_t - z0) / t. Needs tvae.offset_sketch.
+    parametrisation: Literal["velocity", "sketch"] = "velocity"
+    # sketch: weight of the candidate pairs' BCE against the true neighbours, added to the
+    # clean-latent MSE (the paper's velocity MSE times t^2)
+    edge_weight: float = Field(1.0, ge=0)
+    # sketch: candidates scored per vertex, its pair_k nearest (of the T-VAE's
+    # sketch_solve_k); on the default val meshes the 32 nearest hold 98.6% of the true edges
+    pair_k: int = Field(32, ge=1)
+    edge_hidden: int = Field(128, ge=1)  # sketch: the pair head's MLP width
+    # sketch: the sample is the basis of the last step's pair weights thresholded here
+    # (0: the Euler end itself, soft weights); the decoder was trained on 0/1 neighbours
+    sketch_threshold: float = Field(0.4, ge=0, lt=1)
+    edge_depth: int = Field(2, ge=1)
     # training times: logit-normal(t_mean, t_std) (TRELLIS: 1, 1), or uniform
     t_distribution: Literal["logit_normal", "uniform"] = "logit_normal"
     t_mean: float = 0.0

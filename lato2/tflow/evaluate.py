@@ -40,7 +40,7 @@ def predict_edges(
     key: str,
 ) -> PairScores:
     """Edges for a bare vertex set: T-Flow latent, then the T-VAE decoder."""
-    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key)
+    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae)
     return tvae.decode_edges(vertices, z)
 
 

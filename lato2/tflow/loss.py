@@ -10,6 +10,7 @@ latent (Table 6's deterministic predictor). All draws use torch's global RNG, wh
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lato2.config.tflow import TFlowConfig
@@ -19,22 +20,58 @@ from lato2.tflow.data import FlowBatch
 
 
 def tflow_loss(net: nn.Module, batch: FlowBatch, cfg: TFlowConfig) -> Tensor:
-    b = batch.z.shape[0]
+    return tflow_losses(net, batch, cfg)[0]
+
+
+def tflow_losses(
+    net: nn.Module, batch: FlowBatch, cfg: TFlowConfig
+) -> tuple[Tensor, dict[str, float]]:
+    """The loss and its logged parts. With the sketch parametrisation the flow term is the
+    clean-latent MSE: ``v - v* = (z - z0) / t``, so it is the paper's velocity MSE times
+    ``t^2``, which keeps the t -> 0 end (weight 1 / t^2) from swamping the batch. The pair
+    BCE against the true neighbours (``edge_weight``) teaches the head what the basis needs.
+
+    The sketch's data latent is the basis applied to the true neighbours, not the cached
+    posterior mean: the mean also holds the (tiny) encoder part and, at a vertex with a true
+    neighbour beyond its K candidates, a component outside the basis's span that the ridge
+    solve magnifies (half the norm on such meshes); no pair weights can reach either. That
+    latent decodes to val edge F1 0.980 against the mean's 0.985 (docs/experiments.md)."""
+    b, dev = batch.z.shape[0], batch.z.device
+    z = batch.z
+    if cfg.parametrisation == "sketch":
+        if batch.basis is None or batch.labels is None:
+            raise ValueError("the sketch parametrisation needs batches with a basis and labels")
+        z = batch.basis.latent(batch.labels).masked_fill(~batch.valid[..., None], 0.0)
     if cfg.objective == "regress":  # Table 6's deterministic predictor: no noise, no time
-        drop = torch.rand(b, device=batch.z.device) < cfg.cg_dropout
-        ones = torch.ones(b, device=batch.z.device)
-        z = net(torch.zeros_like(batch.z), ones, batch.coords, batch.valid, batch.occupancy, drop)
-        return flow_loss(z, batch.z, batch.valid)
-    t = sample_times(b, cfg.t_distribution, cfg.t_mean, cfg.t_std, device=batch.z.device)
-    eps = torch.randn(batch.z.shape, device=batch.z.device, dtype=batch.z.dtype)
-    drop = torch.rand(b, device=batch.z.device) < cfg.cg_dropout
-    z_t = interpolate(batch.z, eps, t)
-    v = net(z_t, t, batch.coords, batch.valid, batch.occupancy, drop)
-    return flow_loss(v, velocity_target(batch.z, eps), batch.valid)
+        drop = torch.rand(b, device=dev) < cfg.cg_dropout
+        t, z_t = torch.ones(b, device=dev), torch.zeros_like(z)
+        eps = None
+    else:
+        t = sample_times(b, cfg.t_distribution, cfg.t_mean, cfg.t_std, device=dev)
+        eps = torch.randn(z.shape, device=dev, dtype=z.dtype)
+        drop = torch.rand(b, device=dev) < cfg.cg_dropout
+        z_t = interpolate(z, eps, t)
+    out = net(z_t, t, batch.coords, batch.valid, batch.occupancy, drop, batch.basis, details=True)
+    if cfg.parametrisation == "velocity":
+        target = z if eps is None else velocity_target(z, eps)
+        return flow_loss(out.v, target, batch.valid), {}
+    assert out.z0 is not None and out.logits is not None and batch.basis is not None
+    x0 = flow_loss(out.z0, z, batch.valid)
+    bce = _pair_bce(out.logits, batch.labels, batch.basis.ok)
+    return x0 + cfg.edge_weight * bce, {
+        "x0_mse": float(x0.detach()),
+        "pair_bce": float(bce.detach()),
+    }
+
+
+def _pair_bce(logits: Tensor, labels: Tensor, ok: Tensor) -> Tensor:
+    """Mean BCE over the real candidate pairs (a token-budget batch, like `flow_loss`)."""
+    per = F.binary_cross_entropy_with_logits(logits, labels, reduction="none")
+    w = ok.to(per.dtype)
+    return (per * w).sum() / w.sum().clamp_min(1.0)
 
 
 def loss_fn(net: nn.Module, batch: FlowBatch) -> tuple[Tensor, dict[str, float]]:
     """The `lato2.train` interface; ``net`` may be DDP-wrapped (forward goes through it)."""
     model = unwrap(net)
-    loss = tflow_loss(net, batch.to(next(model.parameters()).device), model.config)
-    return loss, {}
+    return tflow_losses(net, batch.to(next(model.parameters()).device), model.config)

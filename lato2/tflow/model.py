@@ -8,6 +8,12 @@ Each `FlowBlock` is adaLN-Zero on the timestep embedding, self-attention over th
 vertices (QK-RMSNorm, the paper's fix for vertex sets of widely varying size), cross-attention
 to the geometric context c_g (`GeoContext` over the coarse occupancy S), then an MLP.
 
+With ``parametrisation: sketch`` (CPU scale, not in the paper) the output is not v: a pair
+head scores each vertex's K nearest candidates, their sigmoid weights go through the T-VAE's
+offset-sketch basis to a clean latent ``z0`` (`lato2.tflow.basis`), and ``v = (z_t - z0) / t``,
+the velocity of the straight path through ``z_t`` and ``z0``. The Euler sampler's last step
+then lands exactly on a latent the decoder was trained on.
+
 A sample whose c_g is dropped (``drop_cg``, no ``occupancy``, or ``config.cg`` off) attends to
 one learned null token instead, so the flow also runs without geometry (editing). The output
 layer is zero-initialised (TRELLIS): a fresh model predicts v = 0. Time follows
@@ -15,6 +21,8 @@ layer is zero-initialised (TRELLIS): a fresh model predicts v = 0. Time follows
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -27,7 +35,19 @@ from lato2.nn.layers import Rope3D
 from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.timestep import TimestepEmbed
 from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
+from lato2.tflow.basis import LatentBasis
 from lato2.tflow.context import GeoContext
+from lato2.tflow.pair_head import PairHead
+
+PRIOR_LOGIT = -2.5  # about 5 true neighbours among 64 candidates: a fresh head predicts that
+T_MIN = 1e-3  # v = (z_t - z0) / max(t, T_MIN): the sampler never asks at t = 0
+
+
+@dataclass(frozen=True)
+class FlowOutput:
+    v: Tensor  # [B,N,L] velocity (0 on padding)
+    z0: Tensor | None = None  # sketch: [B,N,L] the predicted clean (normalised) latent
+    logits: Tensor | None = None  # sketch: [B,N,K] candidate-pair logits
 
 
 @register_model
@@ -45,9 +65,12 @@ class TFlow(nn.Module):
             FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm)
             for _ in range(c.depth)
         )
-        self.out = nn.Linear(c.width, c.latent_dim)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
+        if c.parametrisation == "sketch":
+            self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT)
+        else:
+            self.out = nn.Linear(c.width, c.latent_dim)
+            nn.init.zeros_(self.out.weight)
+            nn.init.zeros_(self.out.bias)
 
     def forward(
         self,
@@ -57,13 +80,17 @@ class TFlow(nn.Module):
         valid: Tensor,
         occupancy: Tensor | None = None,
         drop_cg: Tensor | None = None,
-    ) -> Tensor:
+        basis: LatentBasis | None = None,
+        details: bool = False,
+    ) -> Tensor | FlowOutput:
         """Velocity ``[B,N,L]`` (0 on padding rows) of ``z_t [B,N,L]`` at times ``t [B]``, for
         vertices ``coords [B,N,3]`` in [-0.5, 0.5] with ``valid [B,N]`` marking real rows.
         ``occupancy``: dense ``[B,1,R,R,R]`` (R = ``cg_res``, see `occupancy_grid`);
-        ``drop_cg [B]`` bool: these samples see the null token instead of c_g."""
+        ``drop_cg [B]`` bool: these samples see the null token instead of c_g. ``basis``:
+        the batch's `LatentBasis` (sketch parametrisation only). ``details``: the whole
+        `FlowOutput` (the loss needs the clean latent and the pair logits)."""
         c = self.config
-        self._check(z_t, t, coords, valid, occupancy, drop_cg)
+        self._check(z_t, t, coords, valid, occupancy, drop_cg, basis)
         pad = ~valid[..., None]  # padding rows never reach a valid one, whatever they hold
         ij = quantize(coords.masked_fill(pad, 0.0), c.bins)
         x = self.z_in(z_t.masked_fill(pad, 0.0)) + self.pos_embed(ij)
@@ -76,7 +103,15 @@ class TFlow(nn.Module):
         cs = self.rope.angles(ij) if self.rope is not None else None
         for blk in self.blocks:
             x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
-        return self.out(F.layer_norm(x, x.shape[-1:])).masked_fill(pad, 0.0)
+        x = F.layer_norm(x, x.shape[-1:])
+        if basis is None:
+            out = FlowOutput(self.out(x).masked_fill(pad, 0.0))
+        else:
+            logits = self.pair_head(x, basis.nbr, basis.feats)
+            z0 = basis.latent(torch.sigmoid(logits) * basis.ok).masked_fill(pad, 0.0)
+            v = (z_t - z0) / t.clamp_min(T_MIN)[:, None, None].to(z_t.dtype)
+            out = FlowOutput(v.masked_fill(pad, 0.0), z0, logits)
+        return out if details else out.v
 
     def context(
         self, occupancy: Tensor | None, drop_cg: Tensor | None, batch: int
@@ -101,8 +136,11 @@ class TFlow(nn.Module):
         valid: Tensor,
         occupancy: Tensor | None,
         drop_cg: Tensor | None,
+        basis: LatentBasis | None = None,
     ) -> None:
         c = self.config
+        if (basis is not None) != (c.parametrisation == "sketch"):
+            raise ValueError("a LatentBasis is given exactly when parametrisation is 'sketch'")
         if valid.dim() != 2 or valid.dtype != torch.bool:
             raise ValueError("valid must be a [B,N] bool tensor")
         b, n = valid.shape
@@ -121,3 +159,7 @@ class TFlow(nn.Module):
             )
         if drop_cg is not None and (drop_cg.shape != (b,) or drop_cg.dtype != torch.bool):
             raise ValueError("drop_cg must be a [B] bool tensor")
+        if basis is not None and basis.atoms.shape[:2] + basis.atoms.shape[3:] != (
+            b, n, c.latent_dim,
+        ):  # fmt: skip
+            raise ValueError(f"basis atoms {tuple(basis.atoms.shape)} are not [B,N,K,latent_dim]")

@@ -16,8 +16,10 @@ import torch
 from torch import Tensor
 
 from lato2.flow import generator_for, noise_like, sample
-from lato2.tflow.model import TFlow
+from lato2.tflow.basis import latent_basis
+from lato2.tflow.model import FlowOutput, TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
+from lato2.tvae.model import TVAE
 from lato2.utils.atomic import write_json
 
 STATS_FILE = "latent_stats.json"
@@ -54,11 +56,14 @@ def sample_latent(
     rescale: float,
     seed: int,
     key: str,
+    tvae: TVAE | None = None,
 ) -> Tensor:
     """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5].
 
     ``occupancy``: the structure's cells ``[C,3]`` at ``cg_res``; None uses the null token
-    (no geometric context). `structure_of` gives the cells of the vertex set itself."""
+    (no geometric context). `structure_of` gives the cells of the vertex set itself.
+    ``tvae``: the decoder's T-VAE, whose offset-sketch basis a sketch-parametrised flow
+    predicts through (required then, unused otherwise)."""
     model.eval()
     device = next(model.parameters()).device
     n, dim = len(vertices), model.config.latent_dim
@@ -70,16 +75,34 @@ def sample_latent(
         occ = occupancy_grid([cells], model.config.cg_res).to(device)
         drop = torch.zeros(1, dtype=torch.bool, device=device)
     noise = noise_like((1, n, dim), generator_for(seed, "tflow", key), device=device)
+    basis = None
+    if model.config.parametrisation == "sketch":
+        if tvae is None:
+            raise ValueError("a sketch-parametrised T-Flow samples through a T-VAE: pass tvae")
+        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, model.config.pair_k)
+        basis = basis.to(device)
+
+    last: list[FlowOutput] = []
 
     def velocity(z: Tensor, t: Tensor) -> Tensor:
-        return model(z, t.reshape(1), coords, valid, occ, drop)
+        out = model(z, t.reshape(1), coords, valid, occ, drop, basis, details=True)
+        last[:] = [out]
+        return out.v
 
     if model.config.objective == "regress":  # one pass, no noise: the deterministic baseline
-        z = model(torch.zeros_like(noise), torch.ones(1, device=device), coords, valid, occ, drop)[
-            0
-        ]
+        out = model(
+            torch.zeros_like(noise), torch.ones(1, device=device), coords, valid, occ, drop, basis,
+            details=True,
+        )  # fmt: skip
+        last[:] = [out]
+        z = (out.v if out.z0 is None else out.z0)[0]
     else:
         z = sample(velocity, noise, steps, rescale)[0]
+    thr = model.config.sketch_threshold
+    if basis is not None and thr > 0:  # the last step's pair weights, made 0/1
+        logits = last[0].logits
+        assert logits is not None
+        z = basis.latent(((torch.sigmoid(logits) > thr) & basis.ok).float())[0]
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return z * std + mean

@@ -9,6 +9,7 @@ keys of `eval-tvae` plus ``large_*``) and ``val_wireframes.png``.
 from __future__ import annotations
 
 import logging
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +23,7 @@ from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import evaluate_anchor
+from lato2.tflow.basis import latent_basis
 from lato2.tflow.data import PackDataset, collate_packs
 from lato2.tflow.evaluate import evaluate_meshes, predict_edges, split_by_size
 from lato2.tflow.loss import loss_fn
@@ -48,6 +50,12 @@ def _check(params: Params, store: SampleStore, tvae: TVAE) -> None:
     if cfg.latent_dim != tvae.config.latent_dim:
         raise ValueError(
             f"tflow.latent_dim {cfg.latent_dim} != the T-VAE's latent_dim {tvae.config.latent_dim}"
+        )
+    if cfg.parametrisation == "sketch" and not (
+        tvae.config.offset_sketch and tvae.config.sketch_solve_k
+    ):
+        raise ValueError(
+            "tflow.parametrisation 'sketch' needs a T-VAE with offset_sketch and sketch_solve_k > 0"
         )
     res = store.params.get("grid", {}).get("latent_res")
     if res != cfg.cg_res:
@@ -78,9 +86,13 @@ def _train(
     tvae = load_checked(tvae_dir, TVAE)
     _check(params, store, tvae)
     val = store.split_indices("val")
+    stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
+    basis_fn = None
+    if cfg.parametrisation == "sketch":  # the pair labels and basis come with each mesh
+        basis_fn = partial(latent_basis, tvae.eval(), mean=stats.mean, std=stats.std, k=cfg.pair_k)
     data = PackDataset(
         store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic,
-        min_packs=cfg.train.batch_size,
+        min_packs=cfg.train.batch_size, basis_fn=basis_fn,
     )  # fmt: skip
     log.info(
         "train-tflow: %d packs of %d meshes (%d skipped: above max_vertices or no latent)",
@@ -88,7 +100,6 @@ def _train(
         sum(len(p) for p in data.packs),
         data.skipped,
     )
-    stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
     result = fit_stage(
         TFlow(cfg),

@@ -140,21 +140,45 @@ class OffsetSketch(nn.Module):
         whitened code decodes better than the plain sum even with a random ``P``, before any
         training (docs/experiments.md).
         """
-        b, n, _ = a.shape
         out = []
-        for r0 in range(0, n, chunk):
-            nb, ok = f.nbr[:, r0 : r0 + chunk], f.nbr_ok[:, r0 : r0 + chunk]
-            # the preconditioner is not trained through (that halves the step time)
-            with torch.no_grad():
-                rows = torch.gather(a, 1, nb.reshape(b, -1, 1).expand(-1, -1, a.shape[-1]))
-                atoms = self._codes(rows.reshape(*nb.shape, -1) - a[:, r0 : r0 + chunk, None])
-                if not bool(ok.all()):  # a mesh with fewer than K+1 vertices
-                    atoms = atoms * ok[..., None]  # [B,R,K,L]
-                gram = atoms.transpose(-1, -2) @ atoms
-                lam = self.ridge * gram.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-6)
-                gram += lam[..., None, None] * torch.eye(gram.shape[-1], device=a.device)
+        for r0 in range(0, a.shape[1], chunk):
+            _, gram = self._atoms(a, f, r0, r0 + chunk)
             out.append(torch.linalg.solve(gram, sketch[:, r0 : r0 + chunk, :, None])[..., 0])
         return torch.cat(out, 1)
+
+    @torch.no_grad()
+    def _atoms(self, a: Tensor, f: SketchFrame, r0: int, r1: int) -> tuple[Tensor, Tensor]:
+        """Rows ``r0:r1``: the candidates' codes ``[B,R,K,L]`` (0 where ``nbr_ok`` is False)
+        and the ridged Gram ``A A^T + lam I`` ``[B,R,L,L]``. Not trained through: the
+        preconditioner's gradient would double the step time."""
+        nb, ok = f.nbr[:, r0:r1], f.nbr_ok[:, r0:r1]
+        b = a.shape[0]
+        rows = torch.gather(a, 1, nb.reshape(b, -1, 1).expand(-1, -1, a.shape[-1]))
+        atoms = self._codes(rows.reshape(*nb.shape, -1) - a[:, r0:r1, None])
+        if not bool(ok.all()):  # a mesh with fewer than K+1 vertices
+            atoms = atoms * ok[..., None]
+        gram = atoms.transpose(-1, -2) @ atoms
+        lam = self.ridge * gram.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-6)
+        gram += lam[..., None, None] * torch.eye(gram.shape[-1], device=a.device)
+        return atoms, gram
+
+    @torch.no_grad()
+    def basis(self, f: SketchFrame, chunk: int = 1024) -> Tensor:
+        """``[B,N,K,L]``: the latent as a linear map of the neighbour indicator over the
+        frame's K candidates, ``z_i = sum_k y_ik basis[i,k]`` (`_solve` of ``s_i = A_i y_i``).
+
+        It comes from positions alone. The T-Flow's sketch parametrisation predicts ``y`` and
+        maps it through this basis, so a flow sample is a latent the decoder has seen. It
+        drops true neighbours beyond the K nearest, which the encoder's mask sum keeps."""
+        if not f.nbr.shape[-1]:
+            raise ValueError("the sketch frame has no candidate atoms (sketch_solve_k is 0)")
+        with torch.autocast(f.x.device.type, enabled=False):
+            a = self._phases(f)
+            out = []
+            for r0 in range(0, a.shape[1], chunk):
+                atoms, gram = self._atoms(a, f, r0, r0 + chunk)
+                out.append(torch.linalg.solve(gram, atoms.transpose(-1, -2)).transpose(-1, -2))
+            return torch.cat(out, 1)
 
     def readout(self, z: Tensor, f: SketchFrame) -> SketchReadout:
         """The matched filter for latents ``z [B,N,L]`` (see `SketchReadout`)."""

@@ -1,0 +1,183 @@
+"""The T-Flow's sketch parametrisation: the latent basis, its pair labels and features, and
+the network that predicts through it (equivariance, padding, the velocity it implies)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from functools import partial
+
+import numpy as np
+import pytest
+import torch
+from test_tflow_model import TINY, dezero_, occ_of
+
+from lato2.config.tflow import TFlowConfig
+from lato2.config.tvae import TVAEConfig
+from lato2.nn.masks import AdjacencyMask
+from lato2.tflow.basis import LatentBasis, latent_basis, neighbour_labels, pad_bases
+from lato2.tflow.data import FlowMesh, collate_flow, with_basis
+from lato2.tflow.loss import tflow_losses
+from lato2.tflow.model import TFlow
+from lato2.tflow.pair_geometry import pair_features
+from lato2.tvae.batch import collate_meshes
+from lato2.tvae.model import TVAE
+from lato2.utils.threads import torch_threads
+
+K, L = 10, 4
+
+
+@pytest.fixture(autouse=True)
+def _one_thread() -> Iterator[None]:
+    with torch_threads(1):
+        yield
+
+
+def tiny_tvae() -> TVAE:
+    torch.manual_seed(0)
+    cfg = TVAEConfig(width=16, heads=2, enc_depth=2, dec_depth=1, fourier_width=12,
+                     latent_dim=L, sketch_solve_k=K)  # fmt: skip
+    return TVAE(cfg).eval()
+
+
+def grid_mesh(n: int = 5) -> tuple[np.ndarray, np.ndarray]:
+    """An n x n quad grid, slightly jittered: every vertex's neighbours are among its
+    4 nearest, so all of them are candidates."""
+    r = np.random.default_rng(0)
+    ij = np.stack(np.meshgrid(np.arange(n), np.arange(n), indexing="ij"), -1).reshape(-1, 2)
+    v = np.concatenate([0.9 * (ij / (n - 1) - 0.5), np.zeros((len(ij), 1))], 1)
+    v[:, :2] += r.normal(scale=0.01, size=(len(v), 2))
+    idx = np.arange(n * n).reshape(n, n)
+    e = np.concatenate([np.stack([idx[:-1].ravel(), idx[1:].ravel()], 1),
+                        np.stack([idx[:, :-1].ravel(), idx[:, 1:].ravel()], 1)])  # fmt: skip
+    return v.astype(np.float32), e
+
+
+def basis_of(tvae: TVAE, v: np.ndarray, mean: float = 0.0, std: float = 1.0) -> LatentBasis:
+    x = torch.from_numpy(v)[None]
+    ones = np.ones(L, np.float32)
+    return latent_basis(tvae, x, torch.ones(1, len(v), dtype=torch.bool), mean * ones, std * ones)
+
+
+def test_the_basis_of_the_true_neighbours_is_the_sketch_encoding() -> None:
+    tvae, (v, e) = tiny_tvae(), grid_mesh()
+    batch = collate_meshes([(v, e)])
+    with torch.no_grad():
+        frame = tvae.sketch_frame(batch)
+        sketch = tvae.sketch.encode(frame, AdjacencyMask(batch.edges, 1, len(v)))
+    b = basis_of(tvae, v)
+    y = neighbour_labels(b.nbr, b.ok, [e])
+    assert y.sum() == 2 * len(e)  # every true neighbour is a candidate here
+    torch.testing.assert_close(b.latent(y), sketch, atol=1e-4, rtol=1e-4)
+    # normalised units: (z - mean) / std
+    bn = basis_of(tvae, v, mean=0.3, std=2.0)
+    torch.testing.assert_close(bn.latent(y), (sketch - 0.3) / 2.0, atol=1e-4, rtol=1e-4)
+    assert (b.latent(torch.zeros_like(y)) == 0).all()
+
+
+def test_neighbour_labels_match_a_brute_force_lookup() -> None:
+    tvae, (v, e) = tiny_tvae(), grid_mesh(4)
+    b = basis_of(tvae, v)
+    y = neighbour_labels(b.nbr, b.ok, [e])
+    truth = {tuple(p) for p in e.tolist()} | {(j, i) for i, j in e.tolist()}
+    for i in range(len(v)):
+        for k in range(b.nbr.shape[2]):
+            assert y[0, i, k] == float((i, int(b.nbr[0, i, k])) in truth)
+
+
+def test_the_gabriel_count_finds_the_point_inside_the_diametral_sphere() -> None:
+    x = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [0.5, 0.1, 0], [0.0, 3.0, 0]]])
+    nbr = torch.tensor([[[2, 1, 3], [2, 0, 3], [0, 1, 3], [2, 0, 1]]])
+    ok = torch.ones(1, 4, 3, dtype=torch.bool)
+    f = pair_features(x, nbr, ok, torch.ones(1, 4))
+    inside = f[..., 5].expm1().round()
+    assert inside[0, 0, 1] == 1  # 0-1: point 2 lies inside the sphere on that diameter
+    assert inside[0, 0, 0] == 0 and inside[0, 1, 0] == 0  # 0-2 and 1-2 are Gabriel edges
+    torch.testing.assert_close(f[0, 0, 1, :4], torch.tensor([1.0, 0, 0, 1.0]))  # offset, length
+    torch.testing.assert_close(f[0, 0, :, 4], torch.tensor([0.0, 1 / 3, 2 / 3]))  # rank / K
+    off = pair_features(x, nbr, torch.zeros_like(ok), torch.ones(1, 4))
+    assert (off == 0).all()  # padding candidates carry nothing
+
+
+def sketch_flow(seed: int = 0) -> TFlow:
+    torch.manual_seed(seed)
+    cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16)
+    return dezero_(TFlow(cfg)).eval()
+
+
+def flow_inputs(v: np.ndarray, seed: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    x = torch.from_numpy(v)[None]
+    return torch.randn(1, len(v), L, generator=g), x, torch.ones(1, len(v), dtype=torch.bool)
+
+
+def test_sketch_velocity_points_from_z_t_to_the_predicted_clean_latent() -> None:
+    tvae, (v, _) = tiny_tvae(), grid_mesh()
+    m, b = sketch_flow(), basis_of(tvae, v)
+    z, x, valid = flow_inputs(v, 1)
+    t = torch.tensor([0.4])
+    out = m(z, t, x, valid, None, None, b, details=True)
+    assert out.logits.shape == b.nbr.shape and out.z0.shape == z.shape
+    torch.testing.assert_close(z - t * out.v, out.z0, atol=1e-5, rtol=0)
+    torch.testing.assert_close(out.z0, b.latent(torch.sigmoid(out.logits) * b.ok))
+    with pytest.raises(ValueError, match="LatentBasis"):
+        m(z, t, x, valid)  # the sketch flow cannot run without its basis
+
+
+def test_permuting_vertices_permutes_the_sketch_velocity() -> None:
+    tvae, m = tiny_tvae(), sketch_flow()
+    v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
+    z, x, valid = flow_inputs(v, 2)
+    t = torch.tensor([0.7])
+    out = m(z, t, x, valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, v))
+    perm = torch.randperm(14, generator=torch.Generator().manual_seed(5))
+    vp = v[perm.numpy()]
+    out_p = m(z[:, perm], t, x[:, perm], valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, vp))
+    torch.testing.assert_close(out_p, out[:, perm], atol=1e-5, rtol=0)
+    assert out[0].std(0).min() > 1e-3
+
+
+def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str) -> FlowMesh:
+    z = np.zeros((len(v), L), np.float32)
+    occ = np.floor((v + 0.5) * 8).astype(np.int64)
+    ones = np.ones(L, np.float32)
+    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones)
+    return with_basis(FlowMesh(name, v, z, occ, e), fn)
+
+
+def test_a_mesh_is_unaffected_by_its_batch_and_its_padding() -> None:
+    tvae, m = tiny_tvae(), sketch_flow()
+    a = fmesh(*grid_mesh(3), tvae, "a")
+    b = fmesh(*grid_mesh(5), tvae, "b")
+    alone, both = collate_flow([a], 8), collate_flow([a, b], 8)
+    assert both.basis.nbr.shape == (2, 25, K) and alone.basis.nbr.shape == (1, 9, 8)
+    assert not both.basis.ok[0, :, 8:].any() and not both.basis.ok[0, 9:].any()
+    z = torch.randn(2, 25, L, generator=torch.Generator().manual_seed(0))
+    t = torch.tensor([0.3, 0.8])
+    o1 = m(z[:1, :9], t[:1], alone.coords, alone.valid, alone.occupancy, None, alone.basis)
+    o2 = m(z, t, both.coords, both.valid, both.occupancy, None, both.basis)
+    torch.testing.assert_close(o2[0, :9], o1[0], atol=1e-5, rtol=0)
+    assert (o2[0, 9:] == 0).all() and torch.isfinite(o2).all()
+    pb = pad_bases([a.basis, b.basis], 25)
+    torch.testing.assert_close(pb.atoms, both.basis.atoms)
+
+
+def test_sketch_loss_falls_and_reaches_every_parameter() -> None:
+    tvae, m = tiny_tvae(), sketch_flow().train()
+    batch = collate_flow([fmesh(*grid_mesh(4), tvae, "a"), fmesh(*grid_mesh(5), tvae, "b")], 8)
+    cfg = m.config.model_copy(update={"cg_dropout": 0.0})
+    torch.manual_seed(0)
+    loss, parts = tflow_losses(m, batch, cfg)
+    loss.backward()
+    dead = [n for n, p in m.named_parameters() if p.grad is None or not p.grad.abs().sum() > 0]
+    assert dead == ["null"], dead  # no sample drops c_g here, so the null token is unused
+    assert set(parts) == {"x0_mse", "pair_bce"}
+    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
+    first = []
+    for step in range(60):
+        torch.manual_seed(step)
+        loss, parts = tflow_losses(m, batch, cfg)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        first.append(parts["pair_bce"])
+    assert np.mean(first[-10:]) < 0.5 * np.mean(first[:5]), (first[:5], first[-10:])
