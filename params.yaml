@@ -192,6 +192,8 @@ tvae:
 latents:
   meshes_per_shard: 64
   num_threads: 1
+  vvae_support: points  # the cells of the stored points: the structure S of generation
+  dilation: 0
 # T-Flow: velocity network over per-vertex T-VAE latents (lato2 train-tflow). The paper gives
 # no sizes; these are CPU-scale, the paper profile takes TRELLIS-like ones.
 tflow:
@@ -244,4 +246,59 @@ tflow:
     device: auto
     procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
     ddp_find_unused: true  # a sample with c_g dropped leaves the context CNN unused
+    progress: true
+# V-Flow: sparse flow transformer over the V-VAE latent on the structure S of the condition
+# cloud, with vertex-count control log2 N (lato2 train-vflow). CPU-scale sizes; the paper
+# profile takes 12 blocks at TRELLIS widths.
+vflow:
+  width: 64
+  heads: 4
+  depth: 4
+  mlp_ratio: 4.0
+  qk_norm: true
+  rope: true
+  rope_base: 10000.0
+  attention: full  # or knn: each cell attends to its attn_k nearest cells
+  attn_k: 32
+  pos_width: 48
+  latent_channels: 128  # = vvae.latent_channels
+  latent_res: 16  # = grid.latent_res
+  time_freq_dim: 256
+  cond_points: 2048
+  cond_tokens: 64
+  cond_group: 32
+  cond_width: 64
+  cond_normals: true
+  cond_noise: 0.005
+  cond_dropout: 0.1
+  fourier_width: 48
+  t_distribution: logit_normal
+  t_mean: 0.0
+  t_std: 1.0
+  steps: 24
+  rescale: 1.0
+  cfg: 0.0
+  num_threads: 1
+  dense_mask_max_n: 4096
+  max_cells: 4096
+  train:
+    lr: 0.002
+    weight_decay: 0.0
+    betas: [0.9, 0.999]
+    batch_size: 2
+    grad_clip: 1.0
+    ema: 0.0
+    schedule: cosine
+    warmup_steps: 20
+    min_lr_ratio: 0.05
+    max_steps: 300
+    checkpoint_every: 100
+    log_every: 10
+    eval_every: 0
+    num_workers: 0
+    seed: 0
+    amp: bf16
+    device: auto
+    procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
+    ddp_find_unused: true  # a rank whose condition is dropped leaves the encoder unused
     progress: true

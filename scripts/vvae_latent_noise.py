@@ -22,14 +22,15 @@ from lato2.data.latents import open_latents
 from lato2.data.store import open_store
 from lato2.nn.io import load_checked
 from lato2.sparse import SparseTensor
-from lato2.vflow.encode import structure_latents
 from lato2.vvae import encode as vvae_encode
 from lato2.vvae.evaluate import score_mesh
 from lato2.vvae.model import VVAE, decoded_vertices
 
 
 def decode_f1(model: VVAE, cells: np.ndarray, z: np.ndarray, gt: np.ndarray) -> float:
-    coords = torch.cat([torch.zeros(len(cells), 1, dtype=torch.long), torch.from_numpy(cells).long()], 1)
+    coords = torch.cat(
+        [torch.zeros(len(cells), 1, dtype=torch.long), torch.from_numpy(cells).long()], 1
+    )
     st = SparseTensor(coords, torch.from_numpy(z).float(), model.latent_res, 1)
     with torch.no_grad():
         out = decoded_vertices(model.decode(st), model.fine_res)[0]
@@ -55,7 +56,10 @@ def main() -> None:
     sizes = []
     store_lat = vvae_encode.posterior_means(model, store, idx)
     for i, (cells, z), (scells, sz) in zip(
-        idx, structure_latents(model, store, idx, a.dilation), store_lat, strict=True
+        idx,
+        vvae_encode.posterior_means(model, store, idx, "points", a.dilation),
+        store_lat,
+        strict=True,
     ):
         gt = np.asarray(store.get(int(i), keys=("vertices",))["vertices"], np.float64)
         sizes.append((len(cells), len(scells)))

@@ -12,6 +12,7 @@ from typer.testing import CliRunner
 
 from lato2.config import Params, parse_params
 from lato2.data import open_latents
+from lato2.data.cells import point_cells
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import open_store
 from lato2.latents.stage import cache_latents
@@ -42,8 +43,11 @@ def test_cache_holds_each_meshs_posterior_means(
     from lato2.nn.io import load_model
 
     vvae, tvae = load_model(vdir).eval(), load_model(tdir).eval()
-    # reference: both meshes of a two-mesh batch at once (the cache encodes one at a time)
+    # reference: both meshes of a two-mesh batch at once (the cache encodes one at a time),
+    # on the cells of the stored points (latents.vvae_support: points), not coarse_coords
     items = [store.get(i, keys=TRAIN_KEYS) for i in range(2)]
+    for it in items:
+        it["coarse_coords"] = point_cells(it["points"], 8)
     kwargs, _ = model_inputs(collate([as_tensors(it) for it in items]), 32)
     with torch.no_grad():
         mu = vvae.encode(**kwargs).mu
@@ -57,7 +61,9 @@ def test_cache_holds_each_meshs_posterior_means(
             for c, f in zip(mu.coords[rows, 1:].tolist(), mu.feats[rows].numpy(), strict=True)
         }
         assert {tuple(c) for c in got["coords"].tolist()} == set(ref)
-        assert {tuple(c) for c in store[i]["coarse_coords"].tolist()} == set(ref)
+        assert {tuple(c) for c in point_cells(store[i]["points"], 8).tolist()} == set(ref)
+        # no cell that only a ground-truth vertex reaches
+        assert set(ref) <= {tuple(c) for c in store[i]["coarse_coords"].tolist()}
         assert np.allclose(
             got["feats"], np.stack([ref[tuple(c)] for c in got["coords"].tolist()]), atol=1e-5
         )

@@ -21,6 +21,7 @@ from lato2.config.synth import SynthConfig
 from lato2.config.tflow import TFlowConfig
 from lato2.config.topo import TopoConfig
 from lato2.config.tvae import TVAEConfig
+from lato2.config.vflow import VFlowConfig
 from lato2.config.vvae import VVAEConfig
 
 
@@ -42,6 +43,7 @@ class Params(Section):
     tvae: TVAEConfig = TVAEConfig()
     latents: LatentsConfig = LatentsConfig()
     tflow: TFlowConfig = TFlowConfig()
+    vflow: VFlowConfig = VFlowConfig()
     executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")

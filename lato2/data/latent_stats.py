@@ -9,10 +9,15 @@ split in memory, and the result depends only on the meshes and their order.
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
+from pathlib import Path
 from typing import TypeVar
 
 import numpy as np
 import torch
+
+from lato2.utils.atomic import write_json
 
 STD_FLOOR = 1e-6  # a constant channel (e.g. an unused latent dim) must not divide by zero
 
@@ -65,3 +70,30 @@ def _like(v: np.ndarray, x: ArrayLike) -> ArrayLike:
     if isinstance(x, torch.Tensor):
         return torch.as_tensor(np.asarray(v), dtype=x.dtype, device=x.device)
     return np.asarray(v, dtype=x.dtype)
+
+
+STATS_FILE = "latent_stats.json"
+
+
+@dataclass(frozen=True)
+class LatentStats:
+    """Per-channel mean and std of the latents a flow was trained on (saved beside it, so a
+    flow samples in the scale it learnt, whatever cache it came from)."""
+
+    mean: np.ndarray
+    std: np.ndarray
+
+    def save(self, directory: str | Path) -> None:
+        write_json(
+            Path(directory) / STATS_FILE, {"mean": self.mean.tolist(), "std": self.std.tolist()}
+        )
+
+    @classmethod
+    def load(cls, directory: str | Path) -> LatentStats:
+        path = Path(directory) / STATS_FILE
+        if not path.is_file():
+            raise FileNotFoundError(
+                f"{path} not found: is {directory} a trained flow (train-tflow, train-vflow)?"
+            )
+        doc = json.loads(path.read_text())
+        return cls(np.asarray(doc["mean"], np.float32), np.asarray(doc["std"], np.float32))

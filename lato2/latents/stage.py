@@ -1,6 +1,8 @@
 """Stage logic of `lato2 cache-latents` (the command only parses options).
 
-Per mesh of every split, in store order: the V-VAE posterior mean on its latent support and
+Per mesh of every split, in store order: the V-VAE posterior mean on its latent support
+(``latents.vvae_support``: by default the cells of the stored points, the structure S a
+V-Flow generates on) and
 the T-VAE posterior mean per vertex, written by `lato2.data.write_latents` (sharded Zarr v3,
 atomic, train-only per-channel stats in ``stats.json``). Both are means, never samples, so the
 same models and store give the same bytes.
@@ -29,9 +31,10 @@ SUMMARY_FILE = "summary.json"
 log = logging.getLogger(__name__)
 
 
-def _items(store: SampleStore, vvae: VVAE, tvae: TVAE) -> Iterator[dict[str, Any]]:
+def _items(store: SampleStore, vvae: VVAE, tvae: TVAE, params: Params) -> Iterator[dict[str, Any]]:
     idx = list(range(len(store)))
-    vlat = vvae_encode.posterior_means(vvae, store, idx)
+    cfg = params.latents
+    vlat = vvae_encode.posterior_means(vvae, store, idx, cfg.vvae_support, cfg.dilation)
     tlat = tvae_encode.posterior_means(tvae, store, idx)
     with progress(len(idx), desc="cache-latents", unit="mesh") as bar:
         for i, (coords, feats), tfeats in zip(idx, vlat, tlat, strict=True):
@@ -56,10 +59,19 @@ def cache_latents(
     also written to ``out/summary.json``."""
     store = open_store(store_path)
     vvae, tvae = load_checked(vvae_dir, VVAE), load_checked(tvae_dir, TVAE)
-    attrs = {"store": str(store_path), "vvae": str(vvae_dir), "tvae": str(tvae_dir)}
+    attrs = {
+        "store": str(store_path),
+        "vvae": str(vvae_dir),
+        "tvae": str(tvae_dir),
+        "vvae_support": params.latents.vvae_support,
+        "dilation": params.latents.dilation,
+    }
     with torch_threads(params.latents.num_threads):
         summary = write_latents(
-            out, _items(store, vvae, tvae), params.latents.meshes_per_shard, extra_attrs=attrs
+            out,
+            _items(store, vvae, tvae, params),
+            params.latents.meshes_per_shard,
+            extra_attrs=attrs,
         )
     write_json(Path(out) / SUMMARY_FILE, summary)
     return summary

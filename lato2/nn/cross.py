@@ -8,6 +8,7 @@ No RoPE: the context carries its own position code.
 
 from __future__ import annotations
 
+import torch
 from torch import Tensor, nn
 
 from lato2.nn.layers import attend
@@ -42,3 +43,20 @@ class CrossAttention(nn.Module):
         k, v = self.kv(context).view(b, m, 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
         o = attend(self.q_norm(q), self.k_norm(k), v, context_mask, max_dense_n)
         return self.out(o.transpose(1, 2).reshape(b, n, -1))
+
+
+def null_context(
+    null: Tensor, tokens: Tensor | None, drop: Tensor | None, batch: int
+) -> tuple[Tensor, KeyPaddingMask | None]:
+    """Context tokens ``[B,1+T,D]`` and their mask for a condition dropped per sample (CFG,
+    editing): row 0 is the learned ``null`` token ``[1,1,D]``, visible only to the dropped
+    samples, which see nothing else; the others see only ``tokens [B,T,D]``. No tokens (or
+    all dropped): the null token alone; none dropped: the tokens alone, no mask."""
+    nul = null.expand(batch, 1, -1)
+    if tokens is None or (drop is not None and bool(drop.all())):
+        return nul, None
+    if drop is None or not bool(drop.any()):
+        return tokens, None
+    keep = ~drop[:, None]
+    visible = torch.cat([drop[:, None], keep.expand(-1, tokens.shape[1])], dim=1)
+    return torch.cat([nul.to(tokens.dtype), tokens], dim=1), KeyPaddingMask(visible)

@@ -21,6 +21,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lato2.config.tflow import TFlowConfig
+from lato2.nn.cross import null_context
 from lato2.nn.flow_block import FlowBlock
 from lato2.nn.io import register_model
 from lato2.nn.layers import Rope3D
@@ -83,15 +84,9 @@ class TFlow(nn.Module):
     ) -> tuple[Tensor, KeyPaddingMask | None]:
         """Context tokens ``[B,1+T,D]`` and their mask: row 0 is the null token, visible only
         to dropped samples, which see nothing else; the others see only the c_g tokens."""
-        null = self.null.expand(batch, 1, -1)
         if self.geo is None or occupancy is None or (drop_cg is not None and bool(drop_cg.all())):
-            return null, None
-        tokens = self.geo(occupancy)
-        if drop_cg is None or not bool(drop_cg.any()):
-            return tokens, None
-        keep = ~drop_cg[:, None]
-        visible = torch.cat([drop_cg[:, None], keep.expand(-1, tokens.shape[1])], dim=1)
-        return torch.cat([null.to(tokens.dtype), tokens], dim=1), KeyPaddingMask(visible)
+            return null_context(self.null, None, drop_cg, batch)
+        return null_context(self.null, self.geo(occupancy), drop_cg, batch)
 
     def _check(
         self,

@@ -7,41 +7,16 @@ and the result is denormalised with the train-split stats the flow was trained o
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 import torch
 from torch import Tensor
 
+from lato2.data.latent_stats import STATS_FILE, LatentStats
 from lato2.flow import generator_for, noise_like, sample
 from lato2.tflow.model import TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
-from lato2.utils.atomic import write_json
 
-STATS_FILE = "latent_stats.json"
-
-
-@dataclass(frozen=True)
-class LatentStats:
-    """Per-channel mean and std of the T-VAE latents the flow was trained on."""
-
-    mean: np.ndarray
-    std: np.ndarray
-
-    def save(self, directory: str | Path) -> None:
-        write_json(
-            Path(directory) / STATS_FILE, {"mean": self.mean.tolist(), "std": self.std.tolist()}
-        )
-
-    @classmethod
-    def load(cls, directory: str | Path) -> LatentStats:
-        path = Path(directory) / STATS_FILE
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} not found: is {directory} a train-tflow output?")
-        doc = json.loads(path.read_text())
-        return cls(np.asarray(doc["mean"], np.float32), np.asarray(doc["std"], np.float32))
+__all__ = ["STATS_FILE", "LatentStats", "sample_latent", "structure_of"]
 
 
 @torch.no_grad()

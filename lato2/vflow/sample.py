@@ -1,0 +1,76 @@
+"""Sampling a V-VAE latent on a structure S for a condition cloud and a vertex count.
+
+The condition subset and the noise come from ``generator_for(seed, ..., key)``, so a sample
+depends on (seed, key) only, not on the device or on what else is generated. The Euler
+sampler runs t from 1 to 0 (`lato2.flow.sample`), with classifier-free guidance
+``(1 + w) v_cond - w v_uncond`` (`lato2.flow.guided`; the unconditional pass sees the null
+token, as in training's dropped condition). The result is denormalised with the
+train-split stats the flow was trained on.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from lato2.data.latent_stats import LatentStats
+from lato2.flow import generator_for, guided, noise_like, sample
+from lato2.sparse import SparseTensor
+from lato2.vflow.loss import condition_subset
+from lato2.vflow.model import VFlow
+
+
+def condition_tensors(
+    model: VFlow, points: np.ndarray, normals: np.ndarray | None, seed: int, key: str
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """The model's ``cond_points`` of a cloud ``[P,3]`` (seeded subset, no noise) as
+    ``[1,k,3]`` tensors; normals are zeros when the model reads them but none are given."""
+    device = next(model.parameters()).device
+    pts = torch.as_tensor(np.asarray(points, np.float32), device=device)[None]
+    nrm = (
+        torch.zeros_like(pts)
+        if normals is None
+        else torch.as_tensor(np.asarray(normals, np.float32), device=device)[None]
+    )
+    counts = torch.tensor([pts.shape[1]], device=device)
+    gen = generator_for(seed, "vflow-condition", key)
+    p, n = condition_subset(pts, nrm, counts, model.config.cond_points, 0.0, gen)
+    return p, (n if model.config.cond_normals else None)
+
+
+@torch.no_grad()
+def sample_latent(
+    model: VFlow,
+    stats: LatentStats,
+    cells: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    num_vertices: int,
+    steps: int,
+    cfg: float,
+    seed: int,
+    key: str,
+    rescale: float = 1.0,
+) -> SparseTensor:
+    """A denormalised V-VAE latent on ``cells [C,3]`` (one sample, batch index 0)."""
+    model.eval()
+    device = next(model.parameters()).device
+    c = model.config
+    coords = torch.zeros(len(cells), 4, dtype=torch.long)
+    coords[:, 1:] = torch.as_tensor(np.asarray(cells), dtype=torch.long)
+    coords = coords.to(device)
+    pts, nrm = condition_tensors(model, points, normals, seed, key)
+    n = torch.tensor([num_vertices], device=device)
+    noise = noise_like((len(cells), c.latent_channels), generator_for(seed, "vflow", key), device)
+    shell = SparseTensor(coords, noise, c.latent_res, 1)
+    keep = torch.zeros(1, dtype=torch.bool, device=device)
+
+    def model_fn(z: torch.Tensor, t: torch.Tensor, cond: tuple) -> torch.Tensor:
+        p, q = cond
+        return model(shell.replace(z), t.reshape(1), n, p, q, keep if p is not None else None)
+
+    velocity = guided(model_fn, (pts, nrm), (None, None), cfg)
+    z = sample(velocity, noise, steps, rescale)
+    mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
+    std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
+    return shell.replace(z * std + mean)

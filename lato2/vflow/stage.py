@@ -1,0 +1,108 @@
+"""Stage logic of `lato2 train-vflow`.
+
+``train_vflow`` writes into ``out``: ``model.json`` + ``model.safetensors``,
+``latent_stats.json`` (the train-split V-VAE latent stats the flow samples in),
+``checkpoints/last/``, ``live/`` and ``metrics.json``: val meshes generated from their own
+stored points at their true vertex count, decoded by the V-VAE and scored against the true
+vertices (`lato2.vflow.evaluate`).
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from lato2.config import Params
+from lato2.data.latent_stats import LatentStats
+from lato2.data.latents import open_latents
+from lato2.data.store import SampleStore, open_store
+from lato2.nn.io import load_checked
+from lato2.train.rng import seed_all
+from lato2.train.stage_fit import fit_stage
+from lato2.utils.atomic import write_json
+from lato2.utils.threads import torch_threads
+from lato2.vflow.data import VFlowDataset, collate_vflow
+from lato2.vflow.evaluate import Sampler, evaluate_meshes, mean_scores
+from lato2.vflow.loss import loss_fn
+from lato2.vflow.model import VFlow
+from lato2.vvae.model import VVAE
+
+METRICS_FILE = "metrics.json"
+log = logging.getLogger(__name__)
+
+
+def check_models(params: Params, store: SampleStore, vvae: VVAE) -> None:
+    cfg = params.vflow
+    if cfg.latent_channels != vvae.config.latent_channels:
+        raise ValueError(
+            f"vflow.latent_channels {cfg.latent_channels} != the V-VAE's "
+            f"{vvae.config.latent_channels}"
+        )
+    res = store.params.get("grid", {}).get("latent_res")
+    if res != cfg.latent_res or vvae.latent_res != cfg.latent_res:
+        raise ValueError(
+            f"vflow.latent_res {cfg.latent_res}: the store has {res}, the V-VAE {vvae.latent_res}"
+        )
+
+
+def sampler_of(params: Params, steps: int | None = None, cfg: float | None = None,
+               seed: int | None = None) -> Sampler:  # fmt: skip
+    v = params.vflow
+    return Sampler(
+        v.steps if steps is None else steps,
+        v.cfg if cfg is None else cfg,
+        v.rescale,
+        params.seed if seed is None else seed,
+        params.latents.dilation,
+    )
+
+
+def train_vflow(
+    latents_path: str | Path,
+    store_path: str | Path,
+    vvae_dir: str | Path,
+    out: str | Path,
+    params: Params,
+) -> dict[str, Any]:
+    """Train (or resume) the V-Flow on the train split's cached latents; val metrics."""
+    with torch_threads(params.vflow.num_threads):
+        return _train(latents_path, store_path, vvae_dir, out, params)
+
+
+def _train(
+    latents_path: str | Path,
+    store_path: str | Path,
+    vvae_dir: str | Path,
+    out: str | Path,
+    params: Params,
+) -> dict[str, Any]:
+    cfg, out = params.vflow, Path(out)
+    store, latents = open_store(store_path), open_latents(latents_path)
+    vvae = load_checked(vvae_dir, VVAE)
+    check_models(params, store, vvae)
+    data = VFlowDataset(store, latents, cfg.max_cells, params.data.use_synthetic)
+    log.info("train-vflow: %d meshes (%d above max_cells)", len(data), data.skipped)
+    stats = LatentStats(latents.stats["vvae_mean"], latents.stats["vvae_std"])
+    seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
+    result = fit_stage(
+        VFlow(cfg),
+        data,
+        loss_fn,
+        cfg.train,
+        out,
+        collate_fn=partial(collate_vflow, res=cfg.latent_res),
+    )
+    if result is None:  # another DDP rank: rank 0 writes the outputs
+        return {}
+    stats.save(out)
+    val = store.split_indices("val")
+    results = evaluate_meshes(result.model, vvae, stats, store, val, sampler_of(params))
+    metrics = mean_scores(results)
+    write_json(out / METRICS_FILE, metrics)
+    return metrics
+
+
+def load_vflow(directory: str | Path) -> tuple[VFlow, LatentStats]:
+    return load_checked(directory, VFlow), LatentStats.load(directory)
