@@ -302,3 +302,11 @@ vflow:
     procs: 0  # DDP processes through torchrun; 0 = one per CPU core (or GPU)
     ddp_find_unused: true  # a rank whose condition is dropped leaves the encoder unused
     progress: true
+# Generation and the paper's tables at the default scale (lato2 generate / eval-generate /
+# evaluate)
+generate:
+  split: test
+  gallery_meshes: 8
+  count_scales: [0.5, 1.0, 2.0]
+  poisson_depth: 8
+  num_threads: 1

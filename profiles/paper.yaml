@@ -73,3 +73,20 @@ tflow:
   cg_tokens_res: 16
   train:
     lr: 1.0e-4
+# V-Flow: 12 blocks (the paper) at TRELLIS's sparse-flow width 1024 / 16 heads, on the 32-channel
+# latent at 64^3; the condition is 8,192 points in 512 farthest-point tokens (the paper's
+# condition is image tokens: the point-cloud encoder sizes are ours).
+vflow:
+  width: 1024
+  heads: 16
+  depth: 12
+  latent_channels: 32
+  latent_res: 64
+  pos_width: 192
+  fourier_width: 192
+  cond_points: 8192
+  cond_tokens: 512
+  cond_group: 32
+  cond_width: 256
+  train:
+    lr: 1.0e-4

@@ -115,13 +115,14 @@ def test_paper_profile_gives_the_papers_parameter_counts() -> None:
 
 def test_paper_profile_and_the_config_paper_sizes_agree() -> None:
     """`VVAEConfig.paper()` / `TVAEConfig.paper()` and profiles/paper.yaml give one model."""
-    from lato2.config import tflow, tvae, vvae
+    from lato2.config import tflow, tvae, vflow, vvae
 
     profile = yaml.safe_load((ROOT / "profiles" / "paper.yaml").read_text())
     sections = (
         ("vvae", vvae.PAPER_SIZES),
         ("tvae", tvae.PAPER_SIZES),
         ("tflow", tflow.PAPER_SIZES),
+        ("vflow", vflow.PAPER_SIZES),
     )
     for section, sizes in sections:
         assert {k: v for k, v in profile[section].items() if k != "train"} == sizes, section

@@ -11,6 +11,7 @@ from pydantic import Field, ValidationError, model_validator
 from lato2.config.base import Section
 from lato2.config.data import DataConfig
 from lato2.config.executor import ExecutorConfig
+from lato2.config.generate import GenerateConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
 from lato2.config.latents import LatentsConfig
@@ -44,6 +45,7 @@ class Params(Section):
     latents: LatentsConfig = LatentsConfig()
     tflow: TFlowConfig = TFlowConfig()
     vflow: VFlowConfig = VFlowConfig()
+    generate: GenerateConfig = GenerateConfig()
     executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")

@@ -167,13 +167,31 @@ def connect(
     face recovery gives polygons."""
     tflow, stats = load_tflow(tflow_dir)
     tvae = load_checked(tvae_dir, TVAE)
+    return connect_loaded(vertices, tflow, stats, tvae, params, steps, seed)
+
+
+def connect_loaded(
+    vertices: np.ndarray,
+    tflow: TFlow,
+    stats: LatentStats,
+    tvae: TVAE,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+    structure: np.ndarray | None = None,
+    key: str = "connect",
+) -> PolyMesh:
+    """`connect` with loaded models; ``structure`` (cells at ``cg_res``) is c_g's S, by
+    default the vertices' own cells (generation passes the condition's S)."""
     cfg = tflow.config
     v = np.asarray(vertices, np.float32)
-    occ = structure_of(v, cfg.cg_res) if cfg.cg else None
+    occ = None
+    if cfg.cg:
+        occ = structure_of(v, cfg.cg_res) if structure is None else np.asarray(structure)
     with torch_threads(params.tflow.num_threads):
         pred = predict_edges(
             tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
-            params.seed if seed is None else seed, "connect",
+            params.seed if seed is None else seed, key,
         )  # fmt: skip
     e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     faces = recover_faces(v.astype(np.float64), e, p, params.topo.max_face_sides, params.topo)

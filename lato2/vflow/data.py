@@ -5,6 +5,11 @@ The latent cache must have been built on the point structure (``latents.vvae_sup
 points``): a cache on the store's ``coarse_coords`` would teach the flow cells that no
 condition reveals at generation (lato2/vflow/structure.py). The condition subset and its
 noise are drawn per step in the loss (`lato2.vflow.loss`), not here.
+
+The condition pool is the stored points of the ``face_area`` mode only (`condition_pool`):
+the store's other modes sample faces uniformly (dense where the tessellation is fine) or lie
+on the ground-truth edges, which a user's scan never reveals; S still comes from all stored
+points (at the latent grid the occupied cells of any dense surface sample agree).
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from torch.utils.data import Dataset
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore
+from lato2.data.vdf import MODES
 from lato2.sparse import SparseTensor
 
 
@@ -39,13 +45,26 @@ class VFlowMesh:
     cells: np.ndarray  # [C,3] int cells of S at latent_res
     z: np.ndarray  # [C,ch] float32, normalised with the train-split stats
     num_vertices: int
-    points: np.ndarray  # [P,3] float32 stored surface points
+    points: np.ndarray  # [P,3] float32 condition pool (`condition_pool`)
     normals: np.ndarray  # [P,3] float32
+
+
+CONDITION_MODE = MODES.index("face_area")
+
+
+def condition_pool(item: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The points and normals of a store item that a condition may be drawn from."""
+    keep = np.asarray(item["mode"]) == CONDITION_MODE
+    if not keep.any():  # a store without area-weighted points: all of them
+        keep[:] = True
+    pts, nrm = np.asarray(item["points"], np.float32), np.asarray(item["normals"], np.float32)
+    return pts[keep], nrm[keep]
 
 
 def vflow_mesh(store: SampleStore, latents: LatentStore, i: int) -> VFlowMesh:
     """Store position ``i`` (the latent store holds the same ids)."""
-    item = store.get(i, keys=("points", "normals"))
+    item = store.get(i, keys=("points", "normals", "mode"))
+    pts, nrm = condition_pool(item)
     lat = latents.get(latents.position(item["id"]), keys=("coords", "feats"))
     z = latents.normalize(np.asarray(lat["feats"], np.float32), "vvae").astype(np.float32)
     return VFlowMesh(
@@ -53,8 +72,8 @@ def vflow_mesh(store: SampleStore, latents: LatentStore, i: int) -> VFlowMesh:
         np.asarray(lat["coords"]),
         z,
         int(lat["num_vertices"]),
-        np.asarray(item["points"], np.float32),
-        np.asarray(item["normals"], np.float32),
+        pts,
+        nrm,
     )
 
 

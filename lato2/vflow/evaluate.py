@@ -16,6 +16,7 @@ from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.data.store import SampleStore
 from lato2.metrics.scores import mean_scores as mean_of
+from lato2.vflow.data import condition_pool
 from lato2.vflow.model import VFlow
 from lato2.vflow.sample import sample_latent
 from lato2.vvae.evaluate import score_mesh
@@ -45,10 +46,13 @@ def generate_vertices(
     num_vertices: int,
     sampler: Sampler,
     key: str,
+    structure_points: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """S from the cloud, the V-Flow's latent on S, the V-VAE's decoding: (S cells [C,3],
+    """S from the cloud (``structure_points``, default ``points``), the V-Flow's latent on
+    S for the condition ``points`` (+ ``normals``), the V-VAE's decoding: (S cells [C,3],
     fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]."""
-    cells = point_cells(points, vflow.config.latent_res, sampler.dilation)
+    src = points if structure_points is None else structure_points
+    cells = point_cells(src, vflow.config.latent_res, sampler.dilation)
     z = sample_latent(
         vflow, stats, cells, points, normals, num_vertices,
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
@@ -71,14 +75,16 @@ def evaluate_meshes(
     count ``round(count_scale * N)``."""
     out = []
     for i in indices:
-        item = store.get(int(i), keys=("points", "normals", "vertices"))
+        item = store.get(int(i), keys=("points", "normals", "mode", "vertices"))
         n = max(1, round(count_scale * int(item["num_vertices"])))
+        pts, nrm = condition_pool(item)
         _, fine, pos = generate_vertices(
-            vflow, vvae, stats, item["points"], item["normals"], n, sampler, item["id"]
+            vflow, vvae, stats, pts, nrm, n, sampler, item["id"], item["points"]
         )
         gt = np.asarray(item["vertices"], np.float64)
         scores = score_mesh(fine, pos, gt, vvae.fine_res)
         scores["count_rel_err"] = abs(len(pos) - n) / n
+        scores["requested"], scores["generated"] = n, len(pos)
         out.append(scores)
     return out
 

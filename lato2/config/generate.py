@@ -1,0 +1,26 @@
+"""Generation and the paper's evaluation tables (`generate`, `eval-generate`, `evaluate`)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, model_validator
+
+from lato2.config.base import Section
+
+
+class GenerateConfig(Section):
+    split: Literal["train", "val", "test"] = "test"  # meshes the generate/evaluate stages use
+    gallery_meshes: int = Field(8, ge=0)  # rows of gallery.png (all meshes' OBJs are written)
+    # vertex-count control: N = s x the true count for each s (1 is the generate stage's run)
+    count_scales: tuple[float, ...] = (0.5, 1.0, 2.0)
+    poisson_depth: int = Field(8, ge=4, le=12)  # Screened Poisson octree depth (the anchor)
+    num_threads: int = Field(1, ge=0)  # torch CPU threads; 0 = torch default
+
+    @model_validator(mode="after")
+    def _scales(self) -> GenerateConfig:
+        if 1.0 not in self.count_scales or any(s <= 0 for s in self.count_scales):
+            raise ValueError("count_scales must be positive and include 1.0")
+        if list(self.count_scales) != sorted(self.count_scales):
+            raise ValueError("count_scales must be increasing")
+        return self

@@ -1,0 +1,120 @@
+"""The inference pipeline of the paper, in one call: a normalised condition cloud and a
+vertex count in, a polygon mesh out.
+
+S = the cloud's occupied latent cells (`PointStructure`, the same S the V-Flow trained on)
+-> V-Flow latent on S (count control log2 N, CFG) -> V-VAE decoder -> vertices -> T-Flow
+latent (c_g from the same S) -> T-VAE decoder -> edges -> `recover_faces` -> polygons. Each
+stage reports its wall time through ``report`` (the command's progress lines).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from lato2.config import Params
+from lato2.data.latent_stats import LatentStats
+from lato2.mesh.polymesh import PolyMesh
+from lato2.nn.io import load_checked
+from lato2.tflow.model import TFlow
+from lato2.tflow.stage import connect_loaded, load_tflow
+from lato2.tvae.model import TVAE
+from lato2.utils.threads import torch_threads
+from lato2.vflow.evaluate import Sampler, generate_vertices
+from lato2.vflow.model import VFlow
+from lato2.vflow.stage import load_vflow
+from lato2.vflow.structure import PointStructure, StructureFn
+from lato2.vvae.model import VVAE
+
+MODEL_DIRS = ("vvae", "tvae", "vflow", "tflow")
+MIN_VERTICES = 4  # a closed polyhedron needs four
+
+
+@dataclass
+class Models:
+    vvae: VVAE
+    tvae: TVAE
+    vflow: VFlow
+    vflow_stats: LatentStats
+    tflow: TFlow
+    tflow_stats: LatentStats
+
+
+def load_models(directory: str | Path) -> Models:
+    """The four trained models under ``directory`` (``vvae/``, ``tvae/``, ``vflow/``,
+    ``tflow/``, as `dvc repro` leaves them in ``build/``)."""
+    root = Path(directory)
+    missing = [d for d in MODEL_DIRS if not (root / d / "model.json").is_file()]
+    if missing:
+        raise FileNotFoundError(f"{root}: no trained {', '.join(missing)} (model.json missing)")
+    vflow, vstats = load_vflow(root / "vflow")
+    tflow, tstats = load_tflow(root / "tflow")
+    vvae = load_checked(root / "vvae", VVAE)
+    if vvae.config.latent_channels != vflow.config.latent_channels:
+        raise ValueError(f"{root}: the V-Flow and the V-VAE disagree on latent channels")
+    return Models(vvae, load_checked(root / "tvae", TVAE), vflow, vstats, tflow, tstats)
+
+
+@dataclass
+class Generated:
+    mesh: PolyMesh
+    structure: np.ndarray  # S cells [C,3]
+    seconds: dict[str, float] = field(default_factory=dict)
+
+
+def max_vertices(structure: np.ndarray, models: Models) -> int:
+    """The most vertices a decoding on S can hold: one per fine cell (clustering)."""
+    return len(structure) * (models.vvae.fine_res // models.vvae.latent_res) ** 3
+
+
+def generate(
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    num_vertices: int,
+    models: Models,
+    params: Params,
+    sampler: Sampler,
+    key: str = "generate",
+    report: Callable[[str], None] | None = None,
+    structure_fn: StructureFn | None = None,
+    structure_points: np.ndarray | None = None,
+) -> Generated:
+    """A mesh in [-0.5, 0.5] for the condition ``points [P,3]`` (already normalised) with
+    about ``num_vertices`` vertices. S from ``structure_points`` (default ``points``)."""
+    say = report or (lambda _: None)
+    seconds: dict[str, float] = {}
+    t0 = time.perf_counter()
+    fn = structure_fn or PointStructure(sampler.dilation)
+    src = points if structure_points is None else structure_points
+    cells = fn(np.asarray(src, np.float32), models.vflow.config.latent_res)
+    top = max_vertices(cells, models)
+    if not MIN_VERTICES <= num_vertices <= top:
+        raise ValueError(
+            f"--num-vertices {num_vertices} is impossible here: S has {len(cells)} cells, "
+            f"which hold {MIN_VERTICES}..{top} vertices"
+        )
+    seconds["structure"] = time.perf_counter() - t0
+    say(f"structure S: {len(cells)} cells ({seconds['structure']:.2f} s)")
+    with torch_threads(params.vflow.num_threads):
+        t0 = time.perf_counter()
+        _, _, v = generate_vertices(
+            models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
+            sampler, key, structure_points=src,
+        )  # fmt: skip
+        seconds["vertices"] = time.perf_counter() - t0
+        say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
+        if len(v) < 3:
+            raise ValueError(f"the decoder gave {len(v)} vertices; a mesh needs at least 3")
+        t0 = time.perf_counter()
+        same_grid = models.tflow.config.cg_res == models.vflow.config.latent_res
+        mesh = connect_loaded(
+            v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
+            structure=cells if same_grid else None, key=key,
+        )  # fmt: skip
+    seconds["topology"] = time.perf_counter() - t0
+    say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
+    return Generated(mesh, cells, seconds)

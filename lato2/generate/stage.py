@@ -1,0 +1,150 @@
+"""Stage logic of `lato2 generate` (files), `lato2 generate-split` (the `generate` DVC
+stage), `lato2 eval-generate` and `lato2 evaluate` (the paper's tables).
+
+``generate_split`` writes ``OUT/meshes/<id>.obj`` for every mesh of ``generate.split``,
+``OUT/gallery.png`` and ``OUT/metrics.json`` (the eval-generate keys at N = 1x).
+``evaluate_tables`` writes one metrics JSON with Table 1 (V-VAE reconstruction), Table 2
+(generation, ours and the Poisson anchor, read from the generate stage's metrics), Table 5
+(GT + T-VAE, GT + T-Flow, V-VAE + T-Flow, V-Flow + T-Flow) and the vertex-count control
+(median |V - N| / N per scale and the share of meshes whose V grows with N).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lato2.config import Params
+from lato2.data.store import open_store
+from lato2.generate.evaluate import evaluate_mesh, gallery_rows, summarize
+from lato2.generate.pipeline import load_models
+from lato2.generate.plot import gallery_png
+from lato2.mesh.points import save_mesh
+from lato2.tflow import evaluate as tflow_eval
+from lato2.tvae import evaluate as tvae_eval
+from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.progress import progress
+from lato2.utils.threads import torch_threads
+from lato2.vflow import evaluate as vflow_eval
+from lato2.vflow.evaluate import Sampler
+from lato2.vflow.stage import sampler_of
+from lato2.vvae import evaluate as vvae_eval
+
+METRICS_FILE = "metrics.json"
+GALLERY_FILE = "gallery.png"
+log = logging.getLogger(__name__)
+
+
+def eval_generate(
+    store_path: str | Path,
+    out: str | Path | None,
+    params: Params,
+    models_dir: str | Path = "build",
+    split: str | None = None,
+    scale: float = 1.0,
+    sampler: Sampler | None = None,
+    meshes_dir: str | Path | None = None,
+    gallery: str | Path | None = None,
+) -> dict[str, Any]:
+    """Generate every mesh of ``split`` (default ``generate.split``) at N = scale x its count,
+    score it and the Poisson anchor; the summary goes to ``out``."""
+    store, models = open_store(store_path), load_models(models_dir)
+    split = params.generate.split if split is None else split
+    sampler = sampler or sampler_of(params)
+    records = []
+    idx = store.split_indices(split)
+    with torch_threads(params.generate.num_threads), progress(len(idx), desc="generate") as bar:
+        for i in idx:
+            r = evaluate_mesh(models, store, i, params, sampler, scale)
+            if meshes_dir is not None:
+                save_mesh(Path(meshes_dir) / f"{r.id}.obj", r.ours)
+            records.append(r)
+            bar.update(1)
+    metrics = summarize(records)
+    if out is not None:
+        write_json(out, metrics)
+    if gallery is not None:
+        shown = gallery_rows(records[: params.generate.gallery_meshes])
+        write_bytes(gallery, gallery_png(shown))
+    return metrics
+
+
+def generate_split(
+    store_path: str | Path, models_dir: str | Path, out: str | Path, params: Params
+) -> dict[str, Any]:
+    out = Path(out)
+    return eval_generate(
+        store_path, out / METRICS_FILE, params, models_dir,
+        meshes_dir=out / "meshes", gallery=out / GALLERY_FILE,
+    )  # fmt: skip
+
+
+def _surface_row(m: dict[str, Any], prefix: str = "") -> dict[str, float]:
+    return {k: float(m[f"{prefix}{k}"]) for k in ("cd_l2", "cd_l1", "hd", "nc")}
+
+
+def evaluate_tables(
+    store_path: str | Path,
+    models_dir: str | Path,
+    generated: str | Path,
+    out: str | Path,
+    params: Params,
+    report: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """The paper's tables at the default scale, on ``generate.split``; written to ``out``."""
+    say = report or log.info
+    store, models = open_store(store_path), load_models(models_dir)
+    idx = store.split_indices(params.generate.split)
+    gen = json.loads((Path(generated) / METRICS_FILE).read_text())
+    tables: dict[str, Any] = {"split": params.generate.split, "num_meshes": len(idx)}
+    with torch_threads(params.generate.num_threads):
+        v = vvae_eval.mean_scores(vvae_eval.evaluate_meshes(models.vvae, store, idx))
+        tables["table1_vvae"] = {k: float(v[k]) for k in ("cd_l1", "hd", "vertex_f1")}
+        say("table 1 (V-VAE) done")
+        tables["table2_generation"] = {
+            "ours": _surface_row(gen),
+            "poisson": _surface_row(gen, "poisson_"),
+        }
+        rows: dict[str, dict[str, float]] = {}
+        rows["gt_tvae"] = _surface_row(
+            tvae_eval.mean_scores(tvae_eval.evaluate_meshes(models.tvae, store, idx, params))
+        )
+        for name, vvae in (("gt_tflow", None), ("vvae_tflow", models.vvae)):
+            res = tflow_eval.evaluate_meshes(
+                models.tflow, models.tvae, models.tflow_stats, store, idx, params, vvae=vvae
+            )
+            rows[name] = _surface_row(tvae_eval.mean_scores(res))
+            say(f"table 5 row {name} done")
+        rows["vflow_tflow"] = _surface_row(gen)
+        tables["table5_pairs"] = rows
+        tables["vertex_count"] = count_control(models, store, idx, params, gen)
+    write_json(out, tables)
+    return tables
+
+
+def count_control(models, store, idx, params: Params, gen: dict[str, Any]) -> dict[str, Any]:  # noqa: ANN001
+    """Median |V - N| / N per scale (V-Flow + V-VAE vertices; 1x from the generate stage)
+    and the share of meshes whose V strictly grows with N over all scales."""
+    sampler = sampler_of(params)
+    counts: dict[float, list[int]] = {}
+    out: dict[str, Any] = {}
+    for s in params.generate.count_scales:
+        if s == 1.0:
+            got = [int(m["generated"]) for m in gen["per_mesh"]]
+            req = [int(m["requested"]) for m in gen["per_mesh"]]
+        else:
+            res = vflow_eval.evaluate_meshes(
+                models.vflow, models.vvae, models.vflow_stats, store, idx, sampler, s
+            )
+            got, req = [int(r["generated"]) for r in res], [int(r["requested"]) for r in res]
+        counts[s] = got
+        err = np.abs(np.asarray(got) - np.asarray(req)) / np.asarray(req)
+        out[f"rel_err_median_x{s:g}"] = float(np.median(err))
+    grid = np.asarray([counts[s] for s in params.generate.count_scales])  # [S, M]
+    out["increasing_share"] = float((np.diff(grid, axis=0) > 0).all(axis=0).mean())
+    return out
