@@ -229,6 +229,147 @@ stages:
     metrics:
       - build/tflow/metrics.json
 
+  train-vflow:
+    cmd: lato2 train-vflow --latents build/latents --store build/samples --vvae build/vvae --out build/vflow --params params.yaml
+    deps:
+      - build/latents/shards
+      - build/latents/index.json
+      - build/latents/stats.json
+      - build/samples/shards
+      - build/samples/index.json
+      - build/vvae/model.json
+      - build/vvae/model.safetensors
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/flow
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
+      - lato2/sparse
+      - lato2/train
+      - lato2/utils
+      - lato2/vflow
+      - lato2/vvae
+      - pipeline/common.py
+      - pipeline/ddp.py
+      - pipeline/vflow.py
+    params:
+      - seed
+      - vflow
+      - latents.dilation
+      - data
+    outs:
+      - build/vflow/model.json
+      - build/vflow/model.safetensors
+      - build/vflow/latent_stats.json
+      - build/vflow/checkpoints:
+          persist: true
+          cache: false
+      - build/vflow/live:
+          persist: true
+          cache: false
+    metrics:
+      - build/vflow/metrics.json
+
+  # every mesh of generate.split from its own stored points, beside the Poisson anchor
+  generate:
+    cmd: lato2 eval-generate --store build/samples --models build --out build/generate/metrics.json --meshes build/generate/meshes --gallery build/generate/gallery.png --params params.yaml
+    deps:
+      - build/samples/shards
+      - build/samples/index.json
+      - build/vvae/model.json
+      - build/vvae/model.safetensors
+      - build/tvae/model.json
+      - build/tvae/model.safetensors
+      - build/vflow/model.json
+      - build/vflow/model.safetensors
+      - build/vflow/latent_stats.json
+      - build/tflow/model.json
+      - build/tflow/model.safetensors
+      - build/tflow/latent_stats.json
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/flow
+      - lato2/generate
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
+      - lato2/sparse
+      - lato2/tflow
+      - lato2/topology
+      - lato2/train
+      - lato2/tvae
+      - lato2/utils
+      - lato2/vflow
+      - lato2/vvae
+      - pipeline/common.py
+      - pipeline/generate.py
+    params:
+      - seed
+      - generate
+      - vflow
+      - tflow
+      - topo
+      - metrics
+      - latents.dilation
+    outs:
+      - build/generate/meshes
+      - build/generate/gallery.png
+    metrics:
+      - build/generate/metrics.json
+
+  # the paper's Tables 1, 2 and 5 and the vertex-count control, at the default scale
+  evaluate:
+    cmd: lato2 evaluate --store build/samples --models build --generated build/generate --out build/evaluate/tables.json --params params.yaml
+    deps:
+      - build/samples/shards
+      - build/samples/index.json
+      - build/generate/metrics.json
+      - build/vvae/model.json
+      - build/vvae/model.safetensors
+      - build/tvae/model.json
+      - build/tvae/model.safetensors
+      - build/vflow/model.json
+      - build/vflow/model.safetensors
+      - build/vflow/latent_stats.json
+      - build/tflow/model.json
+      - build/tflow/model.safetensors
+      - build/tflow/latent_stats.json
+      - lato2/__init__.py
+      - lato2/config
+      - lato2/data
+      - lato2/flow
+      - lato2/generate
+      - lato2/grid.py
+      - lato2/mesh
+      - lato2/metrics
+      - lato2/nn
+      - lato2/sparse
+      - lato2/tflow
+      - lato2/topology
+      - lato2/train
+      - lato2/tvae
+      - lato2/utils
+      - lato2/vflow
+      - lato2/vvae
+      - pipeline/common.py
+      - pipeline/generate.py
+    params:
+      - seed
+      - generate
+      - vflow
+      - tflow
+      - topo
+      - metrics
+      - latents.dilation
+    metrics:
+      - build/evaluate/tables.json:
+          cache: false
+
 # Training curves (dvclive). Top-level, so they are not outputs themselves: the live/ folders
 # are persistent stage outputs, kept across reruns for resume.
 plots:
@@ -237,4 +378,6 @@ plots:
   - build/tvae/live/plots/metrics:
       x: step
   - build/tflow/live/plots/metrics:
+      x: step
+  - build/vflow/live/plots/metrics:
       x: step
