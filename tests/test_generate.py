@@ -1,0 +1,122 @@
+"""`lato2 generate` / `eval-generate` / `evaluate` end to end on tiny trained models, the
+structure-of-files path and the one-line errors; the generation helpers' scores."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+import yaml
+from tiny import MESHES, RAW, TINY_PARAMS, tiny_project
+from typer.testing import CliRunner
+
+from lato2.config import Params, parse_params
+from lato2.generate.evaluate import boundary_edge_share, quad_share
+from lato2.latents.stage import cache_latents
+from lato2.mesh.obj import load_obj
+from lato2.mesh.polymesh import PolyMesh
+from lato2.tflow.stage import train_tflow
+from lato2.vflow.stage import train_vflow
+from pipeline.cli import app
+
+STEPS = {"max_steps": 3, "batch_size": 1, "warmup_steps": 0, "checkpoint_every": 2,
+         "progress": False, "procs": 1}  # fmt: skip
+VFLOW = dict(width=32, heads=2, depth=1, latent_channels=8, latent_res=8, cond_points=64,
+             cond_tokens=8, cond_group=8, cond_width=16, fourier_width=12, pos_width=12,
+             steps=3, train=STEPS)  # fmt: skip
+TFLOW = dict(width=32, heads=2, depth=1, fourier_width=12, cg_channels=8, cg_tokens_res=4,
+             latent_dim=6, cg_res=8, steps=3, plot_meshes=1, train=STEPS)  # fmt: skip
+
+
+def _params() -> Params:
+    return parse_params(
+        {**TINY_PARAMS, "vflow": VFLOW, "tflow": TFLOW,
+         "generate": {"split": "val", "gallery_meshes": 2, "poisson_depth": 5}}
+    )  # fmt: skip
+
+
+def test_boundary_and_quad_shares() -> None:
+    quad = PolyMesh.from_polygons(np.eye(4, 3), [[0, 1, 2, 3]])
+    assert boundary_edge_share(quad) == 1.0 and quad_share(quad) == 1.0
+    tet = PolyMesh.from_polygons(
+        np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], float),
+        [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]],
+    )
+    assert boundary_edge_share(tet) == 0.0 and quad_share(tet) == 0.0
+
+
+@pytest.mark.slow
+def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
+    p = _params()
+    store, _, _ = tiny_project(tmp_path, p, latent_std=0.3)
+    cache_latents(store, tmp_path / "vvae", tmp_path / "tvae", tmp_path / "lat", p)
+    m = train_vflow(tmp_path / "lat", store, tmp_path / "vvae", tmp_path / "vflow", p)
+    assert m["num_meshes"] == 1 and 0.0 <= m["vertex_f1"] <= 1.0
+    train_tflow(tmp_path / "lat", store, tmp_path / "tvae", tmp_path / "tflow", p)
+    pf = tmp_path / "params.yaml"
+    pf.write_text(yaml.safe_dump(p.model_dump(mode="json")))
+    models = ["--models", str(tmp_path), "--params", str(pf)]
+    # a mesh condition in its own frame: surface-sampled, and the output maps back to it
+    fox = load_obj(RAW / f"{MESHES[2]}.obj")
+    fox = fox.with_vertices(fox.vertices * 5.0 + 2.0)
+    from lato2.mesh.obj import save_obj
+
+    save_obj(tmp_path / "fox.obj", fox)
+    gen = ["generate", *models, "--num-vertices", "60", "--seed", "1"]
+    r = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "fox.obj"),
+                                 "--out", str(tmp_path / "out.ply")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "generate: structure S:" in r.output and "V-Flow + V-VAE" in r.output
+    out = trimesh.load(tmp_path / "out.ply", process=False)
+    assert len(out.vertices) >= 3
+    lo, hi = fox.vertices.min(0), fox.vertices.max(0)
+    assert (out.vertices >= lo - 0.5).all() and (out.vertices <= hi + 0.5).all()
+    # a point-cloud condition (NPY) and OBJ output
+    np.save(tmp_path / "pts.npy", fox.vertices)
+    r = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "pts.npy"),
+                                 "--out", str(tmp_path / "out.obj")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    # one-line errors, nothing written
+    (tmp_path / "bad.xyz").write_text("1 2\n3 4\n")
+    bad = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "bad.xyz"),
+                                   "--out", str(tmp_path / "b.obj")])  # fmt: skip
+    assert (
+        bad.exit_code == 1 and "expected [N,3]" in bad.output and not (tmp_path / "b.obj").exists()
+    )
+    huge = ["generate", *models, "--num-vertices", "10000000", "--condition",
+            str(tmp_path / "pts.npy"), "--out", str(tmp_path / "h.obj")]  # fmt: skip
+    r = CliRunner().invoke(app, huge)
+    assert r.exit_code == 1 and "impossible" in r.output and not (tmp_path / "h.obj").exists()
+    # eval-generate (the generate DVC stage's command) and evaluate
+    ev = ["eval-generate", "--store", str(store), *models, "--out", str(tmp_path / "g" / "metrics.json"),
+          "--meshes", str(tmp_path / "g" / "meshes"), "--gallery", str(tmp_path / "g" / "gallery.png")]  # fmt: skip
+    r = CliRunner().invoke(app, ev)
+    assert r.exit_code == 0, r.output
+    g = json.loads((tmp_path / "g" / "metrics.json").read_text())
+    for key in ("cd_l1", "cd_l2", "hd", "nc", "vertex_count_rel_err", "boundary_edge_share",
+                "gt_boundary_edge_share", "num_meshes", "poisson_cd_l1", "poisson_cd_l2",
+                "poisson_hd", "poisson_nc", "per_mesh"):  # fmt: skip
+        assert key in g, key
+    assert g["num_meshes"] == 1 and set(g["per_mesh"][0]) == {
+        "id",
+        "requested",
+        "generated",
+        "cd_l1",
+    }
+    assert (tmp_path / "g" / "gallery.png").read_bytes()[:4] == b"\x89PNG"
+    assert len(list((tmp_path / "g" / "meshes").glob("*.obj"))) == 1
+    r = CliRunner().invoke(app, ["evaluate", "--store", str(store), *models, "--generated",
+                                 str(tmp_path / "g"), "--out", str(tmp_path / "t.json")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    t = json.loads((tmp_path / "t.json").read_text())
+    assert set(t["table5_pairs"]) == {"gt_tvae", "gt_tflow", "vvae_tflow", "vflow_tflow"}
+    assert set(t["table2_generation"]) == {"ours", "poisson"}
+    assert {
+        "rel_err_median_x0.5",
+        "rel_err_median_x1",
+        "rel_err_median_x2",
+        "increasing_share",
+    } <= set(t["vertex_count"])
