@@ -64,10 +64,12 @@ class VFlow(nn.Module):
         points: Tensor | None = None,
         normals: Tensor | None = None,
         drop: Tensor | None = None,
+        tokens: Tensor | None = None,
     ) -> Tensor:
         """Velocity ``[N,C]`` on the rows of ``z_t`` (cells of S, latent ``[N,C]``) at times
         ``t [B]`` for vertex counts ``num_vertices [B]``. Condition: ``points [B,P,3]`` in
-        [-0.5, 0.5] (+ ``normals``); None, or ``drop [B]`` True, gives the null token."""
+        [-0.5, 0.5] (+ ``normals``), or their ``tokens`` from `condition` (a sampler encodes
+        them once, not at every step); neither, or ``drop [B]`` True: the null token."""
         c = self.config
         self._check(z_t, t, num_vertices, drop)
         pad = padding_of(z_t)
@@ -77,7 +79,8 @@ class VFlow(nn.Module):
         )
         count = torch.log2(num_vertices.float().clamp_min(1.0))[:, None] / COUNT_SCALE
         cond = self.t_embed(t) + self.count_embed(count.to(x.dtype))
-        tokens = None if points is None else self.cond(points, normals)
+        if tokens is None and points is not None:
+            tokens = self.cond(points, normals)
         ctx, ctx_mask = null_context(self.null, tokens, drop, z_t.batch_size)
         if c.attention == "knn":
             mask: AttnMask | None = NeighbourMask.knn(cells.float(), pad.valid, c.attn_k)
@@ -87,6 +90,10 @@ class VFlow(nn.Module):
         for blk in self.blocks:
             x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
         return from_padded(z_t, self.out(F.layer_norm(x, x.shape[-1:])))
+
+    def condition(self, points: Tensor, normals: Tensor | None = None) -> Tensor:
+        """The condition tokens ``[B,M,width]`` of a cloud (what `forward` cross-attends to)."""
+        return self.cond(points, normals)
 
     def _check(self, z_t: SparseTensor, t: Tensor, n: Tensor, drop: Tensor | None) -> None:
         c, b = self.config, z_t.batch_size

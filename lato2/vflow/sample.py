@@ -65,11 +65,13 @@ def sample_latent(
     shell = SparseTensor(coords, noise, c.latent_res, 1)
     keep = torch.zeros(1, dtype=torch.bool, device=device)
 
-    def model_fn(z: torch.Tensor, t: torch.Tensor, cond: tuple) -> torch.Tensor:
-        p, q = cond
-        return model(shell.replace(z), t.reshape(1), n, p, q, keep if p is not None else None)
+    tokens = model.condition(pts, nrm)  # once: the condition is the same at every step
 
-    velocity = guided(model_fn, (pts, nrm), (None, None), cfg)
+    def model_fn(z: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None) -> torch.Tensor:
+        drop = keep if cond is not None else None
+        return model(shell.replace(z), t.reshape(1), n, drop=drop, tokens=cond)
+
+    velocity = guided(model_fn, tokens, None, cfg)
     z = sample(velocity, noise, steps, rescale)
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
