@@ -20,7 +20,8 @@ from typing import Any
 import numpy as np
 
 from lato2.config import Params
-from lato2.data.store import open_store
+from lato2.config.data import SYNTHETIC_ID_PREFIX
+from lato2.data.store import SampleStore, open_store
 from lato2.generate.evaluate import evaluate_mesh, gallery_rows, summarize
 from lato2.generate.pipeline import load_models
 from lato2.generate.plot import gallery_png
@@ -36,8 +37,18 @@ from lato2.vflow.stage import sampler_of
 from lato2.vvae import evaluate as vvae_eval
 
 METRICS_FILE = "metrics.json"
+
 GALLERY_FILE = "gallery.png"
 log = logging.getLogger(__name__)
+
+
+def chosen_meshes(store: SampleStore, split: str, max_meshes: int) -> list[int]:
+    """The split's meshes the stages use: real ones first, then synthetic, in store order,
+    the first ``max_meshes`` (0: all)."""
+    idx = store.split_indices(split)
+    real = [i for i in idx if not store.ids[i].startswith(SYNTHETIC_ID_PREFIX)]
+    ordered = real + [i for i in idx if i not in set(real)]
+    return ordered[:max_meshes] if max_meshes else ordered
 
 
 def eval_generate(
@@ -57,7 +68,7 @@ def eval_generate(
     split = params.generate.split if split is None else split
     sampler = sampler or sampler_of(params)
     records = []
-    idx = store.split_indices(split)
+    idx = chosen_meshes(store, split, params.generate.max_meshes)
     with torch_threads(params.generate.num_threads), progress(len(idx), desc="generate") as bar:
         for i in idx:
             r = evaluate_mesh(models, store, i, params, sampler, scale)
@@ -99,8 +110,10 @@ def evaluate_tables(
     """The paper's tables at the default scale, on ``generate.split``; written to ``out``."""
     say = report or log.info
     store, models = open_store(store_path), load_models(models_dir)
-    idx = store.split_indices(params.generate.split)
+    idx = chosen_meshes(store, params.generate.split, params.generate.max_meshes)
     gen = json.loads((Path(generated) / METRICS_FILE).read_text())
+    if [m["id"] for m in gen["per_mesh"]] != [store.ids[i] for i in idx]:
+        raise ValueError(f"{generated}: generated for other meshes than generate.* selects now")
     tables: dict[str, Any] = {"split": params.generate.split, "num_meshes": len(idx)}
     with torch_threads(params.generate.num_threads):
         v = vvae_eval.mean_scores(vvae_eval.evaluate_meshes(models.vvae, store, idx))
