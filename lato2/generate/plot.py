@@ -33,7 +33,9 @@ def _wire(ax, mesh: PolyMesh) -> None:  # noqa: ANN001 (Axes3D)
 
 def gallery_png(rows: Sequence[GalleryRow], dpi: int = 70) -> bytes:
     fig = new_figure(3.0 * 3, 3.0 * max(1, len(rows)))
-    fig.subplots_adjust(left=0.0, right=1.0, bottom=0.0, top=0.97, wspace=0.0, hspace=0.12)
+    fig.subplots_adjust(
+        left=0.0, right=1.0, bottom=0.0, top=1.0 - 0.25 / max(1, len(rows)), wspace=0.0, hspace=0.12
+    )
     for k, r in enumerate(rows):
         ax = unit_axes(fig, len(rows), 3, 3 * k + 1, f"{r.id[:36]}\ncondition")
         p = r.points[:: max(1, len(r.points) // MAX_POINTS)]
