@@ -306,7 +306,7 @@ vflow:
 # evaluate)
 generate:
   split: test
-  max_meshes: 8  # real meshes first; 0 = every mesh of the split (CPU budget: docs/experiments.md)
+  max_meshes: 6  # real meshes first; 0 = every mesh of the split (CPU budget: docs/experiments.md)
   gallery_meshes: 8
   count_scales: [0.5, 1.0, 2.0]
   poisson_depth: 8

@@ -13,7 +13,7 @@ class GenerateConfig(Section):
     split: Literal["train", "val", "test"] = "test"  # meshes the generate/evaluate stages use
     # meshes of the split the generate/evaluate stages use: real (non-synthetic) first, then
     # in store order; 0 = all. The CPU budget of the default DAG sets it (docs/experiments.md)
-    max_meshes: int = Field(8, ge=0)
+    max_meshes: int = Field(6, ge=0)
     gallery_meshes: int = Field(8, ge=0)  # rows of gallery.png (all meshes' OBJs are written)
     # vertex-count control: N = s x the true count for each s (1 is the generate stage's run)
     count_scales: tuple[float, ...] = (0.5, 1.0, 2.0)
