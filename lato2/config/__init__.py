@@ -11,6 +11,7 @@ from pydantic import Field, ValidationError, model_validator
 from lato2.config.base import Section
 from lato2.config.data import DataConfig
 from lato2.config.executor import ExecutorConfig
+from lato2.config.generate import GenerateConfig
 from lato2.config.grid import GridConfig
 from lato2.config.ingest import IngestConfig
 from lato2.config.latents import LatentsConfig
@@ -21,6 +22,7 @@ from lato2.config.synth import SynthConfig
 from lato2.config.tflow import TFlowConfig
 from lato2.config.topo import TopoConfig
 from lato2.config.tvae import TVAEConfig
+from lato2.config.vflow import VFlowConfig
 from lato2.config.vvae import VVAEConfig
 
 
@@ -42,6 +44,8 @@ class Params(Section):
     tvae: TVAEConfig = TVAEConfig()
     latents: LatentsConfig = LatentsConfig()
     tflow: TFlowConfig = TFlowConfig()
+    vflow: VFlowConfig = VFlowConfig()
+    generate: GenerateConfig = GenerateConfig()
     executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")
