@@ -244,7 +244,7 @@ tflow:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 800
+    max_steps: 500
     checkpoint_every: 200
     log_every: 10
     eval_every: 0
