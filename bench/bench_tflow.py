@@ -31,6 +31,7 @@ from lato2.mesh.normalize import normalize_points
 from lato2.mesh.obj import load_obj
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ball_pivoting
+from lato2.tflow.basis import latent_basis
 from lato2.tflow.model import TFlow
 from lato2.tflow.occupancy import occupancy_grid
 from lato2.tflow.sample import LatentStats, sample_latent, structure_of
@@ -94,7 +95,7 @@ def main() -> None:
         v = vertex_set(n)
         occ = structure_of(v, tflow.config.cg_res)
         t0 = time.perf_counter()
-        z = sample_latent(tflow, stats, v, occ, steps, tflow.config.rescale, 0, "bench")
+        z = sample_latent(tflow, stats, v, occ, steps, tflow.config.rescale, 0, "bench", tvae)
         t1 = time.perf_counter()
         pred = tvae.decode_edges(v, z)
         t2 = time.perf_counter()
@@ -110,8 +111,14 @@ def main() -> None:
         zt = noise_like((1, n, tflow.config.latent_dim), generator_for(0, "bench"))
         coords, valid = torch.from_numpy(v)[None], torch.ones(1, n, dtype=torch.bool)
         grid = occupancy_grid([torch.as_tensor(occ)], tflow.config.cg_res)
+        basis = None
+        if tflow.config.parametrisation == "sketch":  # computed once per sample, not per step
+            basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, tflow.config.pair_k)
         with FlopCounterMode(display=False) as fc:
-            tflow(zt, torch.full((1,), 0.5), coords, valid, grid, torch.zeros(1, dtype=torch.bool))
+            tflow(
+                zt, torch.full((1,), 0.5), coords, valid, grid, torch.zeros(1, dtype=torch.bool),
+                basis,
+            )  # fmt: skip
         flops = fc.get_total_flops()
         achieved = flops * steps / (t1 - t0)
         ours = t3 - t0
