@@ -269,6 +269,7 @@ vflow:
   cond_group: 32
   cond_width: 64
   cond_normals: true
+  cond_local: true  # per-cell PointNet features of the condition points in each cell
   cond_noise: 0.005
   cond_dropout: 0.1
   fourier_width: 48

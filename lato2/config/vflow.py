@@ -49,6 +49,9 @@ class VFlowConfig(Section):
     cond_group: int = Field(32, ge=1)
     cond_width: int = Field(64, ge=4)  # PointNet hidden width
     cond_normals: bool = True  # read the points' normals too (the store has them)
+    # add to each cell's token a PointNet mean of the condition points inside it (ours: the
+    # global tokens alone carried no usable signal, docs/experiments.md Session 8)
+    cond_local: bool = True
     cond_noise: float = Field(0.005, ge=0)  # std of the training-time position noise
     cond_dropout: float = Field(0.1, ge=0, le=1)  # P(condition dropped) for CFG
     fourier_width: int = Field(48, ge=6)  # sinusoids of a token centre, multiple of 6

@@ -27,7 +27,7 @@ from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.posenc import sincos_3d
 from lato2.nn.timestep import TimestepEmbed
 from lato2.sparse import SparseTensor, from_padded, padding_of, to_padded
-from lato2.vflow.condition import PointCondition
+from lato2.vflow.condition import CellPoints, PointCondition
 
 COUNT_SCALE = 10.0  # c_vn = log2 N enters the MLP as c_vn / 10: ~0.2..1.4 for 4..16k vertices
 
@@ -46,6 +46,9 @@ class VFlow(nn.Module):
         )
         self.cond = PointCondition(
             c.cond_tokens, c.cond_group, c.cond_width, c.width, c.cond_normals, c.fourier_width
+        )
+        self.cell_points = (
+            CellPoints(c.cond_width, c.width, c.cond_normals) if c.cond_local else None
         )
         self.null = nn.Parameter(torch.randn(1, 1, c.width) * 0.02)
         self.blocks = nn.ModuleList(
@@ -68,15 +71,17 @@ class VFlow(nn.Module):
     ) -> Tensor:
         """Velocity ``[N,C]`` on the rows of ``z_t`` (cells of S, latent ``[N,C]``) at times
         ``t [B]`` for vertex counts ``num_vertices [B]``. Condition: ``points [B,P,3]`` in
-        [-0.5, 0.5] (+ ``normals``), or their ``tokens`` from `condition` (a sampler encodes
-        them once, not at every step); neither, or ``drop [B]`` True: the null token."""
+        [-0.5, 0.5] (+ ``normals``), whose global ``tokens`` a sampler may pass precomputed
+        (`condition`, once, not at every step); no points, or ``drop [B]`` True: the null
+        token and no per-cell point features (``cond_local``)."""
         c = self.config
         self._check(z_t, t, num_vertices, drop)
         pad = padding_of(z_t)
         cells = to_padded(z_t, z_t.coords[:, 1:].long())  # [B,L,3]
-        x = to_padded(
-            z_t, self.z_in(z_t.feats) + self.pos(sincos_3d(z_t.coords[:, 1:], c.pos_width))
-        )
+        h = self.z_in(z_t.feats) + self.pos(sincos_3d(z_t.coords[:, 1:], c.pos_width))
+        if self.cell_points is not None and points is not None:
+            h = h + self.cell_points(z_t, points, normals, None if drop is None else ~drop)
+        x = to_padded(z_t, h)
         count = torch.log2(num_vertices.float().clamp_min(1.0))[:, None] / COUNT_SCALE
         cond = self.t_embed(t) + self.count_embed(count.to(x.dtype))
         if tokens is None and points is not None:

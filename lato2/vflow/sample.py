@@ -67,11 +67,12 @@ def sample_latent(
 
     tokens = model.condition(pts, nrm)  # once: the condition is the same at every step
 
-    def model_fn(z: torch.Tensor, t: torch.Tensor, cond: torch.Tensor | None) -> torch.Tensor:
-        drop = keep if cond is not None else None
-        return model(shell.replace(z), t.reshape(1), n, drop=drop, tokens=cond)
+    def model_fn(z: torch.Tensor, t: torch.Tensor, cond: tuple | None) -> torch.Tensor:
+        if cond is None:  # the null condition, as a dropped one in training
+            return model(shell.replace(z), t.reshape(1), n)
+        return model(shell.replace(z), t.reshape(1), n, pts, nrm, keep, tokens=tokens)
 
-    velocity = guided(model_fn, tokens, None, cfg)
+    velocity = guided(model_fn, (), None, cfg)
     z = sample(velocity, noise, steps, rescale)
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
