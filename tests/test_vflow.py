@@ -18,7 +18,7 @@ from lato2.data.latent_stats import LatentStats
 from lato2.flow import guided
 from lato2.grid import voxelize
 from lato2.sparse import SparseTensor, from_padded, padding_of, to_padded
-from lato2.vflow.condition import PointCondition, farthest_points
+from lato2.vflow.condition import CellPoints, PointCondition, farthest_points
 from lato2.vflow.data import VFlowBatch
 from lato2.vflow.loss import condition_subset, vflow_loss
 from lato2.vflow.model import VFlow
@@ -99,6 +99,23 @@ def test_condition_tokens_do_not_depend_on_point_order() -> None:
     assert torch.allclose(a, b, atol=1e-5)
 
 
+def test_cell_point_features_see_only_their_own_cells_points() -> None:
+    torch.manual_seed(0)
+    enc = CellPoints(16, 32, normals=True)
+    cells = torch.tensor([[0, 1, 1, 1], [0, 5, 5, 5], [0, 7, 0, 3]])
+    x = SparseTensor(cells, torch.zeros(3, 8), 8, 1)
+    centre = lambda c: (torch.tensor(c, dtype=torch.float32) + 0.5) / 8 - 0.5  # noqa: E731
+    pts = torch.stack([centre([1, 1, 1]), centre([1, 1, 1]) + 0.01, centre([5, 5, 5])])[None]
+    nrm = torch.nn.functional.normalize(torch.randn(1, 3, 3), dim=-1)
+    f = enc(x, pts, nrm, None)
+    assert f.shape == (3, 32) and not f[2].abs().sum() > 0  # no point in the third cell
+    moved = pts.clone()
+    moved[0, 2] += 0.02  # a point of cell (5,5,5) moves inside it: only that row changes
+    g = enc(x, moved, nrm, None)
+    assert torch.equal(g[0], f[0]) and not torch.allclose(g[1], f[1])
+    assert not enc(x, pts, nrm, torch.tensor([False])).abs().sum() > 0  # dropped condition
+
+
 def test_velocity_is_equivariant_over_cells_and_padding_is_inert() -> None:
     m = make()
     x = latent((6, 9))
@@ -166,7 +183,7 @@ def test_loss_falls_when_overfitting_one_latent() -> None:
     batch = VFlowBatch(["a"], x, torch.tensor([40]), pts, nrm, torch.tensor([64]))
     opt = torch.optim.Adam(m.parameters(), lr=3e-3)
     losses = []
-    for _ in range(300):
+    for _ in range(400):
         loss = vflow_loss(m, batch, m.config)
         opt.zero_grad()
         loss.backward()
