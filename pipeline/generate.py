@@ -42,6 +42,7 @@ def generate(
     """A polygon mesh for a point cloud or mesh, with about N vertices, in the condition's
     own frame."""
     from lato2.generate.files import generate_file
+    from lato2.generate.pipeline import Generated
     from lato2.vflow.stage import sampler_of
 
     p = params_or_exit(params)
@@ -49,7 +50,7 @@ def generate(
     def say(line: str) -> None:
         typer.echo(f"generate: {line}")
 
-    def work():  # noqa: ANN202
+    def work() -> Generated:
         return generate_file(
             condition, out, num_vertices, models, p, sampler_of(p, steps, cfg, seed), say
         )

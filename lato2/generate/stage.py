@@ -23,7 +23,7 @@ from lato2.config import Params
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.store import SampleStore, open_store
 from lato2.generate.evaluate import evaluate_mesh, gallery_rows, summarize
-from lato2.generate.pipeline import load_models
+from lato2.generate.pipeline import Models, load_models
 from lato2.generate.plot import gallery_png
 from lato2.mesh.points import save_mesh
 from lato2.tflow import evaluate as tflow_eval
@@ -140,7 +140,9 @@ def evaluate_tables(
     return tables
 
 
-def count_control(models, store, idx, params: Params, gen: dict[str, Any]) -> dict[str, Any]:  # noqa: ANN001
+def count_control(
+    models: Models, store: SampleStore, idx: list[int], params: Params, gen: dict[str, Any]
+) -> dict[str, Any]:
     """Median |V - N| / N per scale (V-Flow + V-VAE vertices; 1x from the generate stage)
     and the share of meshes whose V strictly grows with N over all scales."""
     sampler = sampler_of(params)
