@@ -91,21 +91,30 @@ def test_push_clone_pull_is_byte_identical(project: Path, tmp_path: Path) -> Non
 
 
 def test_training_stages_run_and_resume_as_noop(project: Path) -> None:
-    """The whole DAG wires up: train-vvae and train-tvae run (a few steps), then skip."""
+    """The whole DAG wires up: every training stage runs (a few steps), generation and the
+    tables run on one mesh, then everything skips."""
     params = yaml.safe_load((project / "params.yaml").read_text())
-    for model in ("vvae", "tvae", "tflow"):
+    for model in ("vvae", "tvae", "tflow", "vflow"):
         params[model]["train"].update(max_steps=2, checkpoint_every=1, warmup_steps=0)
-        params[model]["plot_meshes"] = 1
+        if model != "vflow":
+            params[model]["plot_meshes"] = 1
+    # one mesh of a split that is never empty here, a shallow Poisson anchor, 2 V-Flow steps
+    params["generate"].update(split="train", max_meshes=1, gallery_meshes=1, poisson_depth=5)
+    params["vflow"]["steps"] = 2
     (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     out = dvc("repro", cwd=project)
     assert "Running stage 'train-vvae'" in out and "Running stage 'train-tvae'" in out
     assert "Running stage 'cache-latents'" in out and "Running stage 'train-tflow'" in out
-    for model in ("vvae", "tvae", "tflow"):
+    assert "Running stage 'train-vflow'" in out and "Running stage 'generate'" in out
+    assert "Running stage 'evaluate'" in out
+    tables = json.loads((project / "build/evaluate/tables.json").read_text())
+    assert tables["num_meshes"] == 1 and len(tables["table5_pairs"]) == 4
+    for model in ("vvae", "tvae", "tflow", "vflow"):
         metrics = json.loads((project / "build" / model / "metrics.json").read_text())
         assert metrics["num_meshes"] >= 1
         assert (project / "build" / model / "checkpoints").is_dir()  # persisted for resume
     assert "Running stage" not in dvc("repro", cwd=project)
-    for model in ("vvae", "tvae", "tflow"):  # the curves `dvc plots show` draws
+    for model in ("vvae", "tvae", "tflow", "vflow"):  # the curves `dvc plots show` draws
         assert (project / "build" / model / "live/plots/metrics/train/loss.tsv").is_file()
 
 
