@@ -222,7 +222,7 @@ tflow:
   t_distribution: logit_normal
   t_mean: 0.0
   t_std: 1.0
-  steps: 24
+  steps: 4  # sketch: val edge F1 is the same at 1, 2, 4, 8 and 24 (docs/experiments.md)
   rescale: 1.0
   plot_meshes: 4
   objective: flow
