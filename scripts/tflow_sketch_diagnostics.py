@@ -9,7 +9,7 @@ and with ``--tflow``, the flow's sample with its last step's pair weights soft (
 thresholded at each of ``--thresholds``.
 
     python scripts/tflow_sketch_diagnostics.py [--store build/samples] [--tvae build/tvae]
-        [--tflow build/tflow] [--thresholds 0.5 0.4 0.3 0.2]
+        [--tflow build/tflow] [--thresholds 0.5 0.4 0.3 0.2] [--steps N]
 """
 
 from __future__ import annotations
@@ -40,6 +40,7 @@ def main() -> None:
     ap.add_argument("--pair-k", type=int, default=32)
     ap.add_argument("--max-vertices", type=int, default=1100)
     ap.add_argument("--thresholds", type=float, nargs="+", default=[0.5, 0.4, 0.3, 0.2])
+    ap.add_argument("--steps", type=int, default=None, help="sampler steps (default: the flow's)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     store, tvae = open_store(args.store), load_checked(args.tvae, TVAE).eval()
