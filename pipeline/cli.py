@@ -15,9 +15,21 @@ app = typer.Typer(
 
 def _register() -> None:
     # Each stage module exposes `register(app)`; listed in DAG order.
-    from pipeline import generate, ingest, latents, params, sample, synth, tflow, tvae, vflow, vvae
+    from pipeline import (
+        edit,
+        generate,
+        ingest,
+        latents,
+        params,
+        sample,
+        synth,
+        tflow,
+        tvae,
+        vflow,
+        vvae,
+    )
 
-    for mod in (params, ingest, synth, sample, vvae, tvae, latents, vflow, tflow, generate):
+    for mod in (params, ingest, synth, sample, vvae, tvae, latents, vflow, tflow, generate, edit):
         mod.register(app)
 
 

@@ -38,9 +38,11 @@ def predict_edges(
     rescale: float,
     seed: int,
     key: str,
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PairScores:
-    """Edges for a bare vertex set: T-Flow latent, then the T-VAE decoder."""
-    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae)
+    """Edges for a bare vertex set: T-Flow latent (``hold``: the latents of a known part,
+    see `sample_latent`), then the T-VAE decoder."""
+    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
     return tvae.decode_edges(vertices, z)
 
 

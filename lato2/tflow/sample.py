@@ -13,7 +13,8 @@ from torch import Tensor
 
 from lato2.data.latent_stats import STATS_FILE, LatentStats
 from lato2.flow import generator_for, noise_like, sample
-from lato2.tflow.basis import latent_basis
+from lato2.flow.sampler import Inpaint
+from lato2.tflow.basis import LatentBasis, latent_basis, neighbour_labels
 from lato2.tflow.model import FlowOutput, TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
 from lato2.tvae.model import TVAE
@@ -32,13 +33,19 @@ def sample_latent(
     seed: int,
     key: str,
     tvae: TVAE | None = None,
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Tensor:
     """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5].
 
     ``occupancy``: the structure's cells ``[C,3]`` at ``cg_res``; None uses the null token
     (no geometric context). `structure_of` gives the cells of the vertex set itself.
     ``tvae``: the decoder's T-VAE, whose offset-sketch basis a sketch-parametrised flow
-    predicts through (required then, unused otherwise)."""
+    predicts through (required then, unused otherwise).
+
+    ``hold``: ``(mask [N] bool, edges [E,2])`` for editing: the latents of the vertices in
+    ``mask`` are those of the known connectivity ``edges`` (`known_latent`), held at every
+    Euler step (`lato2.flow.sampler.Inpaint`) and returned exactly; only the others are
+    sampled, seeing the held ones as context."""
     model.eval()
     device = next(model.parameters()).device
     n, dim = len(vertices), model.config.latent_dim
@@ -57,6 +64,11 @@ def sample_latent(
         basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, model.config.pair_k)
         basis = basis.to(device)
 
+    inpaint = None
+    if hold is not None:
+        mask = torch.as_tensor(np.asarray(hold[0], bool), device=device).reshape(1, n)
+        known = known_latent(tvae, stats, vertices, hold[1], basis).to(device)
+        inpaint = Inpaint(known[None], mask)
     last: list[FlowOutput] = []
 
     def velocity(z: Tensor, t: Tensor) -> Tensor:
@@ -72,15 +84,43 @@ def sample_latent(
         last[:] = [out]
         z = (out.v if out.z0 is None else out.z0)[0]
     else:
-        z = sample(velocity, noise, steps, rescale)[0]
+        z = sample(velocity, noise, steps, rescale, inpaint)[0]
     thr = model.config.sketch_threshold
     if basis is not None and thr > 0:  # the last step's pair weights, made 0/1
         logits = last[0].logits
         assert logits is not None
         z = basis.latent(((torch.sigmoid(logits) > thr) & basis.ok).float())[0]
+    if inpaint is not None:  # the held entries exactly, whatever the last step did
+        z = inpaint.apply(z[None], torch.zeros((), dtype=z.dtype), z[None])[0]
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return z * std + mean
+
+
+@torch.no_grad()
+def known_latent(
+    tvae: TVAE | None,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    basis: LatentBasis | None = None,
+) -> Tensor:
+    """The normalised T-VAE latent ``[N,L]`` of a known connectivity ``edges [E,2]``.
+
+    With a sketch ``basis`` it is the basis of the true neighbours, exactly what the flow was
+    trained to reach (edges to vertices beyond the ``pair_k`` nearest are not in it); without
+    one, the T-VAE encoder's posterior mean."""
+    if basis is not None:
+        return basis.latent(neighbour_labels(basis.nbr, basis.ok, [edges]).to(basis.atoms))[0]
+    if tvae is None:
+        raise ValueError("holding known latents needs the T-VAE (its encoder or its basis)")
+    from lato2.tvae.batch import collate_meshes
+
+    device = next(tvae.parameters()).device
+    v = np.asarray(vertices, np.float32)
+    mu = tvae.eval().encode(collate_meshes([(v, np.asarray(edges, np.int64))]).to(device))[0][0]
+    mean = torch.as_tensor(stats.mean, dtype=mu.dtype, device=device)
+    return (mu - mean) / torch.as_tensor(stats.std, dtype=mu.dtype, device=device)
 
 
 def structure_of(vertices: np.ndarray, res: int) -> np.ndarray:

@@ -34,6 +34,7 @@ from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.tvae.evaluate import mean_scores
 from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import PairScores
 from lato2.tvae.plot import wireframe_png
 from lato2.tvae.stage import plot_indices
 from lato2.utils.atomic import write_bytes, write_json
@@ -194,19 +195,38 @@ def connect_loaded(
 ) -> PolyMesh:
     """`connect` with loaded models; ``structure`` (cells at ``cg_res``) is c_g's S, by
     default the vertices' own cells (generation passes the condition's S)."""
+    v = np.asarray(vertices, np.float64)
+    pred = connect_edges(vertices, tflow, stats, tvae, params, steps, seed, structure, key)
+    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
+    return PolyMesh.from_polygons(
+        v, recover_faces(v, e, p, params.topo.max_face_sides, params.topo)
+    )
+
+
+def connect_edges(
+    vertices: np.ndarray,
+    tflow: TFlow,
+    stats: LatentStats,
+    tvae: TVAE,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+    structure: np.ndarray | None = None,
+    key: str = "connect",
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
+) -> PairScores:
+    """The decoded edges of `connect_loaded`, before face recovery; ``hold`` (editing) keeps
+    the latents of a known part (`lato2.tflow.sample.sample_latent`)."""
     cfg = tflow.config
     v = np.asarray(vertices, np.float32)
     occ = None
     if cfg.cg:
         occ = structure_of(v, cfg.cg_res) if structure is None else np.asarray(structure)
     with torch_threads(params.tflow.num_threads):
-        pred = predict_edges(
+        return predict_edges(
             tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
-            params.seed if seed is None else seed, key,
+            params.seed if seed is None else seed, key, hold,
         )  # fmt: skip
-    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
-    faces = recover_faces(v.astype(np.float64), e, p, params.topo.max_face_sides, params.topo)
-    return PolyMesh.from_polygons(v.astype(np.float64), faces)
 
 
 def connect_file(

@@ -1,0 +1,113 @@
+"""The regeneration step both edits share: held latents -> T-Flow -> edges -> faces.
+
+The kept faces are copied verbatim; the T-Flow samples the junction vertices' latents with
+every other vertex's latent held at that of its kept connectivity; the decoded edges that
+touch the junction, together with the kept edges, go through `recover_faces`, and of its
+polygons only those with a junction corner that leave every edge in at most two faces
+(counting the kept ones first) are added, marked new.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from lato2.config import Params
+from lato2.mesh.normalize import bbox_transform
+from lato2.mesh.polymesh import PolyMesh
+from lato2.nn.io import load_checked
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats
+from lato2.tflow.stage import connect_edges, load_tflow
+from lato2.topology.faces import recover_faces
+from lato2.tvae.model import TVAE
+
+
+@dataclass(frozen=True)
+class Models:
+    tflow: TFlow
+    stats: LatentStats
+    tvae: TVAE
+
+    @classmethod
+    def load(cls, tflow_dir: str | Path, tvae_dir: str | Path) -> Models:
+        tflow, stats = load_tflow(tflow_dir)
+        return cls(tflow, stats, load_checked(tvae_dir, TVAE))
+
+
+@dataclass(frozen=True)
+class Edit:
+    mesh: PolyMesh
+    new: np.ndarray  # [F] bool: the regenerated faces (after the kept ones)
+    junction: np.ndarray  # [V] bool: the vertices whose latents were sampled
+
+
+def _edge_keys(polys: list[np.ndarray], n: int) -> np.ndarray:
+    if not polys:
+        return np.zeros(0, np.int64)
+    e = np.concatenate([np.stack([p, np.roll(p, -1)], 1) for p in polys])
+    e = np.sort(e, axis=1)
+    return e[:, 0] * n + e[:, 1]
+
+
+def add_faces(
+    n: int, kept: list[np.ndarray], candidates: list[np.ndarray], junction: np.ndarray,
+    bridge: np.ndarray | None = None,
+) -> list[np.ndarray]:  # fmt: skip
+    """The candidates that may join the kept faces: a junction corner, not a kept polygon,
+    no edge in a third face; with ``bridge`` (a part label per vertex), only faces across
+    two parts (``--keep-internal``)."""
+    keys, counts = np.unique(_edge_keys(kept, n), return_counts=True)
+    used = dict(zip(keys.tolist(), counts.tolist(), strict=True))
+    seen = {tuple(sorted(p.tolist())) for p in kept}
+    out = []
+    for p in candidates:
+        if not junction[p].any() or tuple(sorted(p.tolist())) in seen:
+            continue
+        if bridge is not None and len(np.unique(bridge[p])) < 2:
+            continue
+        ek = _edge_keys([p], n).tolist()
+        if any(used.get(k, 0) >= 2 for k in ek):
+            continue
+        for k in ek:
+            used[k] = used.get(k, 0) + 1
+        seen.add(tuple(sorted(p.tolist())))
+        out.append(p)
+    return out
+
+
+def regenerate(
+    vertices: np.ndarray,
+    kept: list[np.ndarray],
+    junction: np.ndarray,
+    models: Models,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+    key: str = "edit",
+    bridge: np.ndarray | None = None,
+) -> Edit:
+    """The mesh of ``vertices`` (any frame: normalised here for the flow) with the ``kept``
+    polygons and new faces over the ``junction`` vertices (module docstring)."""
+    v = np.asarray(vertices, np.float64)
+    n, junction = len(v), np.asarray(junction, bool)
+    kept_mesh = PolyMesh.from_polygons(v, kept)
+    known = kept_mesh.edges()
+    centre, scale = bbox_transform(v, key)
+    x = np.clip((v - centre) / scale, -0.5, 0.5)
+    pred = connect_edges(
+        x, models.tflow, models.stats, models.tvae, params, steps, seed, key=key,
+        hold=(~junction, known),
+    )  # fmt: skip
+    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
+    near = junction[e[:, 0]] | junction[e[:, 1]]
+    edges = np.concatenate([known, e[near]])
+    probs = np.concatenate([np.ones(len(known), np.float32), p[near]])
+    edges, first = np.unique(edges, axis=0, return_index=True)
+    cand = recover_faces(x, edges, probs[first], params.topo.max_face_sides, params.topo)
+    new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
+    mesh = PolyMesh.from_polygons(v, [*kept, *new])
+    mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new), bool)]
+    return Edit(mesh, mark, junction)

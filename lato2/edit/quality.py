@@ -1,0 +1,56 @@
+"""What the issue reports of an edit: stretched and self-intersecting faces, seam boundary
+edges and components. Polygons count once, whichever of their fan triangles is hit."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lato2.mesh.polymesh import PolyMesh
+
+STRETCH = 3.0  # a face is stretched when its longest edge exceeds this x the median edge
+
+
+def face_max_edge(mesh: PolyMesh) -> np.ndarray:
+    """``[F]`` the longest edge of each polygon."""
+    he = mesh.half_edges()
+    length = np.linalg.norm(mesh.vertices[he[:, 0]] - mesh.vertices[he[:, 1]], axis=1)
+    return np.maximum.reduceat(length, mesh.face_offsets[:-1]) if mesh.num_faces else length
+
+
+def stretched_faces(mesh: PolyMesh, unit: float, factor: float = STRETCH) -> int:
+    """Polygons whose longest edge is above ``factor`` x ``unit`` (the input's median edge)."""
+    return int((face_max_edge(mesh) > factor * unit).sum())
+
+
+def self_intersecting_faces(mesh: PolyMesh) -> int:
+    """Polygons with a fan triangle that pymeshlab's
+    ``compute_selection_by_self_intersections_per_face`` selects."""
+    import pymeshlab
+
+    tris, poly = mesh.triangulate()
+    if not len(tris):
+        return 0
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=tris.astype(np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    hit = np.asarray(ms.current_mesh().face_selection_array(), bool)
+    return int(np.unique(poly[hit]).size)
+
+
+def boundary_edges(mesh: PolyMesh) -> np.ndarray:
+    """``[B,2]`` the edges of exactly one polygon."""
+    e, counts = np.unique(np.sort(mesh.half_edges(), axis=1), axis=0, return_counts=True)
+    return e[counts == 1]
+
+
+def components_touching(mesh: PolyMesh, vertices: np.ndarray) -> int:
+    """How many connected components of the face graph hold a vertex of the mask."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e, n = mesh.edges(), mesh.num_vertices
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    used = np.zeros(n, bool)
+    used[mesh.face_index] = True
+    return int(np.unique(label[np.asarray(vertices, bool) & used]).size)

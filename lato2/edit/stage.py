@@ -1,0 +1,124 @@
+"""`lato2 stitch` and `lato2 transform-part`: files in, one edited mesh out.
+
+Every check that needs no model (output format, input files, selection, transform) runs
+before the models load, and the output is written once, atomically, at the end: a bad
+argument exits with one line and leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lato2.config import Params
+from lato2.edit.merge import Edit, Models
+from lato2.edit.quality import self_intersecting_faces, stretched_faces
+from lato2.edit.region import median_edge_length, transition_faces
+from lato2.edit.selection import SelectionError, parse_rotation, parse_translation, select_vertices
+from lato2.edit.stitch import ALIGNS, stitch
+from lato2.edit.transform import naive, transform_part
+from lato2.mesh.io import MeshFormatError, load_mesh
+from lato2.mesh.points import MESH_FORMATS, save_mesh
+from lato2.mesh.polymesh import PolyMesh
+
+
+def check_output(out: str | Path) -> Path:
+    out = Path(out)
+    if out.suffix.lower() not in MESH_FORMATS:
+        raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
+    return out
+
+
+def read_mesh(path: str | Path) -> PolyMesh:
+    """A mesh with faces, or a one-line `MeshFormatError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeshFormatError(f"{path}: no such file")
+    try:
+        mesh = load_mesh(path)
+    except MeshFormatError as exc:
+        raise MeshFormatError(f"{path}: {str(exc).splitlines()[0]}") from None
+    if not mesh.num_faces:
+        raise MeshFormatError(f"{path}: no faces")
+    if not np.isfinite(mesh.vertices).all():
+        raise MeshFormatError(f"{path}: non-finite coordinates")
+    return mesh
+
+
+def _write(out: Path, edit: Edit) -> dict[str, Any]:
+    save_mesh(out, edit.mesh, edit.new)
+    return {
+        "vertices": edit.mesh.num_vertices,
+        "faces": edit.mesh.num_faces,
+        "new_faces": int(edit.new.sum()),
+        "junction_vertices": int(edit.junction.sum()),
+    }
+
+
+def stitch_files(
+    inputs: Sequence[str | Path],
+    out: str | Path,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    align: str = "bbox",
+    keep_internal: bool = False,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """`lato2 stitch`: the stitched mesh to ``out`` (new faces marked, `save_mesh`)."""
+    out = check_output(out)
+    if len(inputs) < 2:
+        raise ValueError("stitch needs at least two meshes")
+    if align not in ALIGNS:
+        raise ValueError(f"--align must be one of {', '.join(ALIGNS)}, got {align!r}")
+    meshes = [read_mesh(p) for p in inputs]
+    models = Models.load(tflow_dir, tvae_dir)
+    return _write(out, stitch(meshes, models, params, align, keep_internal, steps, seed))
+
+
+def transform_report(mesh: PolyMesh, edit: Edit, naive_mesh: PolyMesh, cross: np.ndarray) -> dict:
+    """Stretched and self-intersecting faces of the naive result and ours, and the share of
+    the faces outside the transition region that the edit kept verbatim."""
+    unit = median_edge_length(mesh.vertices, mesh.edges())
+    outside = [tuple(p.tolist()) for p, c in zip(mesh.polygons(), cross, strict=True) if not c]
+    have = {tuple(p.tolist()) for p in edit.mesh.polygons()}
+    kept = sum(p in have for p in outside) / max(len(outside), 1)
+    return {
+        "naive_stretched": stretched_faces(naive_mesh, unit),
+        "ours_stretched": stretched_faces(edit.mesh, unit),
+        "naive_self_intersecting": self_intersecting_faces(naive_mesh),
+        "ours_self_intersecting": self_intersecting_faces(edit.mesh),
+        "transition_faces": int(cross.sum()),
+        "kept_outside_share": kept,
+    }
+
+
+def transform_file(
+    mesh_path: str | Path,
+    select: str,
+    out: str | Path,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    rotate: str | None = None,
+    translate: str | None = None,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> dict[str, Any]:
+    """`lato2 transform-part`: the edited mesh to ``out`` and the naive-vs-ours report."""
+    out = check_output(out)
+    if (rotate is None) == (translate is None):
+        raise SelectionError("give exactly one of --rotate AXIS,DEG and --translate X,Y,Z")
+    rot = None if rotate is None else parse_rotation(rotate)
+    shift = None if translate is None else parse_translation(translate)
+    mesh = read_mesh(mesh_path)
+    sel = select_vertices(select, mesh.vertices)
+    models = Models.load(tflow_dir, tvae_dir)
+    edit = transform_part(mesh, sel, models, params, rot, shift, steps, seed)
+    report = transform_report(mesh, edit, naive(mesh, sel, rotate=rot, translate=shift),
+                              transition_faces(mesh, sel))  # fmt: skip
+    return {**_write(out, edit), **report}
