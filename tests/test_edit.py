@@ -1,0 +1,162 @@
+"""Editing (issue 14): stitching, part transformation, selections, held latents, junctions.
+
+Tiny random-weight models: these tests check what holds whatever the weights (kept faces,
+held latents, errors), not the quality of the regenerated faces."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from tiny import RAW, TINY_PARAMS, TTINY
+from typer.testing import CliRunner
+
+from lato2.config import parse_params
+from lato2.config.tvae import TVAEConfig
+from lato2.edit.merge import Models
+from lato2.edit.region import stitch_junction, transition_faces
+from lato2.edit.selection import SelectionError, parse_rotation, select_vertices
+from lato2.edit.stitch import stitch
+from lato2.mesh.normalize import normalize
+from lato2.mesh.obj import load_obj, save_obj
+from lato2.mesh.polymesh import PolyMesh
+from lato2.nn.io import save_model
+from lato2.tflow.basis import latent_basis
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats, known_latent, sample_latent
+from lato2.tvae.model import TVAE
+from pipeline.cli import app
+
+FISH = RAW / "oded_fish_control_mesh.obj"
+FTINY = dict(width=32, heads=2, depth=2, fourier_width=12, cg_channels=8, cg_tokens_res=4)
+PARAMS = {**TINY_PARAMS, "tflow": {**FTINY, "latent_dim": 6, "cg_res": 8, "steps": 3,
+                                  "parametrisation": "sketch", "pair_k": 8}}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def models() -> Models:
+    torch.manual_seed(0)
+    tvae = TVAE(TVAEConfig(**TTINY, latent_dim=6)).eval()
+    flow = TFlow(parse_params(PARAMS).tflow).eval()
+    with torch.no_grad():
+        for p in flow.parameters():
+            p.add_(0.05 * torch.randn_like(p))
+    return Models(flow, LatentStats(np.full(6, 0.1, np.float32), np.full(6, 2.0, np.float32)), tvae)
+
+
+def test_inpainted_sampling_holds_the_known_latents_exactly(models: Models) -> None:
+    mesh = normalize(load_obj(FISH))
+    v, e = mesh.vertices.astype(np.float32), mesh.edges()
+    hold = np.arange(len(v)) % 3 != 0
+    cfg, st = models.tflow.config, models.stats
+    z = sample_latent(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae, (hold, e))
+    basis = latent_basis(models.tvae, torch.as_tensor(v)[None],
+                         torch.ones(1, len(v), dtype=torch.bool), st.mean, st.std, cfg.pair_k)  # fmt: skip
+    want = known_latent(models.tvae, st, v, e, basis) * torch.as_tensor(st.std) + torch.as_tensor(
+        st.mean
+    )
+    assert torch.equal(z[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
+    free = sample_latent(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae)
+    assert not torch.equal(free[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
+
+
+def test_stitching_two_copies_placed_apart_keeps_each_copys_faces(models: Models) -> None:
+    mesh = normalize(load_obj(FISH))
+    far = mesh.with_vertices(mesh.vertices + [3.0, 0.0, 0.0])
+    out = stitch([mesh, far], models, parse_params(PARAMS), align="none")
+    polys = [tuple(p.tolist()) for p in out.mesh.polygons()]
+    n = mesh.num_vertices
+    want = [tuple(p.tolist()) for p in mesh.polygons()]
+    want += [tuple((p + n).tolist()) for p in mesh.polygons()]
+    assert polys == want and not out.new.any() and not out.junction.any()
+    assert np.array_equal(out.mesh.vertices, np.concatenate([mesh.vertices, far.vertices]))
+
+
+def _grid(nx: int, ny: int, x0: float) -> PolyMesh:
+    """A flat quad grid of unit spacing starting at x = x0."""
+    v = np.array([[x0 + i, j, 0.0] for i in range(nx) for j in range(ny)])
+    quads = [[i * ny + j, (i + 1) * ny + j, (i + 1) * ny + j + 1, i * ny + j + 1]
+             for i in range(nx - 1) for j in range(ny - 1)]  # fmt: skip
+    return PolyMesh.from_polygons(v, quads)
+
+
+def test_the_junction_rule_on_two_grids_side_by_side() -> None:
+    a, b = _grid(4, 3, 0.0), _grid(4, 3, 3.5)  # x 0..3 and 3.5..6.5, median edge 1
+    v = np.concatenate([a.vertices, b.vertices])
+    part = np.repeat([0, 1], 12)
+    edges = np.concatenate([a.edges(), b.edges() + 12])
+    x = v[:, 0]
+    # radius 2 x median edge: A's x in {2, 3} and B's x in {3.5, 4.5}; then one ring more
+    j0 = stitch_junction(v, part, edges, 2.0, rings=0)
+    assert np.array_equal(j0, (x >= 2) & (x <= 4.5))
+    j1 = stitch_junction(v, part, edges, 2.0, rings=1)
+    assert np.array_equal(j1, (x >= 1) & (x <= 5.5))
+    moved = a.vertices[:, 0] >= 2  # the transition faces join x = 1 and x = 2
+    cross = transition_faces(a, moved)
+    assert cross.sum() == 2 and np.array_equal(
+        cross, np.array([False, False, True, True, False, False])
+    )
+
+
+def test_selections_and_their_errors(tmp_path: Path) -> None:
+    v = np.array([[0.0, 0, 0], [1, 1, 1], [2, 2, 2]])
+    assert select_vertices("box:-0.5,-0.5,-0.5,1.5,1.5,1.5", v).tolist() == [True, True, False]
+    assert select_vertices("sphere:2,2,2,0.1", v).tolist() == [False, False, True]
+    (tmp_path / "ids.txt").write_text("0\n# a comment\n2\n")
+    assert select_vertices(f"ids:{tmp_path / 'ids.txt'}", v).tolist() == [True, False, True]
+    assert parse_rotation("Y,30") == (1, 30.0)
+    (tmp_path / "bad.txt").write_text("7\n")
+    bad = ["box:0,0,0", "box:1,1,1,0,0,0", "sphere:0,0,0,-1", "cube:1", "sphere:a,0,0,1",
+           f"ids:{tmp_path / 'bad.txt'}", f"ids:{tmp_path / 'none.txt'}", "sphere:9,9,9,0.1",
+           "box:-9,-9,-9,9,9,9"]  # fmt: skip
+    for spec in bad:
+        with pytest.raises(SelectionError):
+            select_vertices(spec, v)
+    for rot in ("w,30", "x", "x,abc"):
+        with pytest.raises(SelectionError):
+            parse_rotation(rot)
+
+
+def _saved(models: Models, root: Path) -> list[str]:
+    save_model(models.tflow, root / "tflow")
+    models.stats.save(root / "tflow")
+    save_model(models.tvae, root / "tvae")
+    (root / "params.yaml").write_text(__import__("yaml").safe_dump(PARAMS))
+    return ["--tflow", str(root / "tflow"), "--tvae", str(root / "tvae"),
+            "--params", str(root / "params.yaml")]  # fmt: skip
+
+
+def test_commands_zero_rotation_is_the_input_and_bad_inputs_write_nothing(
+    models: Models, tmp_path: Path
+) -> None:
+    common = _saved(models, tmp_path)
+    src = tmp_path / "fish.obj"
+    save_obj(src, load_obj(FISH))
+    run = CliRunner().invoke
+    tp = ["transform-part", "--mesh", str(src), "--select", "box:-9,-9,0,9,9,9", *common]
+    r = run(app, [*tp, "--rotate", "z,0", "--out", str(tmp_path / "same.obj")])
+    assert r.exit_code == 0, r.output
+    a, b = load_obj(src), load_obj(tmp_path / "same.obj")
+    assert np.array_equal(a.vertices, b.vertices) and np.array_equal(a.face_index, b.face_index)
+    assert np.array_equal(a.face_size, b.face_size)
+    (tmp_path / "junk.obj").write_text("v 1 2\nf 1 2 9\n")
+    cases = [
+        [*tp[:4], "box:1,2", *common, "--rotate", "z,30"],
+        [*tp, "--rotate", "q,30"],
+        [*tp, "--rotate", "z,30", "--translate", "0,0,1"],
+        ["transform-part", "--mesh", str(tmp_path / "junk.obj"), *tp[3:], "--rotate", "z,3"],
+        ["stitch", str(src), str(tmp_path / "missing.obj"), *common],
+        ["stitch", str(src), str(tmp_path / "junk.obj"), *common],
+        ["stitch", str(src), str(src), "--align", "diag", *common],
+    ]
+    for k, args in enumerate(cases):
+        out = tmp_path / f"bad{k}.obj"
+        r = run(app, [*args, "--out", str(out)])
+        assert r.exit_code == 1, (args, r.output)
+        assert len(r.output.strip().splitlines()) == 1, r.output
+        assert not out.exists()
+    r = run(app, ["stitch", str(src), str(src), *common, "--out", str(tmp_path / "two.obj")])
+    assert r.exit_code == 0, r.output
+    assert "g kept" in (tmp_path / "two.obj").read_text()
