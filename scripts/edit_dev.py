@@ -1,0 +1,115 @@
+"""Dev-set figures of issue 14's editing (docs/experiments.md, Session 8, "Editing").
+
+Meshes: real meshes of a folder (default /work/shared/meshes) that data/raw and tests/data
+do not hold, one connected component, at most --max-vertices; each normalised to the cube.
+
+- Stitching: each mesh cut by the plane x = 0, the faces that straddle it removed (a gap
+  of one face); ``rejoin``: its two halves stitched back; ``swap``: the left half of one
+  mesh with the right half of the next. Reported: components holding a junction vertex
+  (target 1), boundary edges at the seam (both ends junction vertices) against the
+  boundary edges the cut made, self-intersecting faces.
+- Part transformation: the vertices above the 70th percentile of x, rotated 30 degrees
+  about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
+  and the share of faces outside the transition region kept verbatim.
+
+    python scripts/edit_dev.py --tflow /work/main/build/tflow --tvae /work/main/build/tvae
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from lato2.config import load_params
+from lato2.edit.merge import Models
+from lato2.edit.quality import boundary_edges, components_touching, self_intersecting_faces
+from lato2.edit.region import transition_faces
+from lato2.edit.selection import select_vertices
+from lato2.edit.stage import read_mesh, transform_report
+from lato2.edit.stitch import stitch
+from lato2.edit.transform import naive, transform_part
+from lato2.mesh.normalize import normalize
+from lato2.mesh.polymesh import PolyMesh
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def dev_meshes(folder: Path, max_vertices: int) -> dict[str, PolyMesh]:
+    known = {p.stem for d in ("data/raw", "tests/data") for p in (ROOT / d).iterdir()}
+    out = {}
+    for p in sorted(folder.iterdir()):
+        if p.suffix.lower() != ".obj" or p.stem in known:
+            continue
+        m = read_mesh(p)
+        if m.num_vertices <= max_vertices and m.num_components() == 1:
+            out[p.stem] = normalize(m)
+    return out
+
+
+def half(mesh: PolyMesh, left: bool) -> PolyMesh:
+    """The faces wholly on one side of x = 0, vertices compacted."""
+    x = mesh.vertices[:, 0][mesh.face_index]
+    side = (x < 0) if left else (x >= 0)
+    keep = np.minimum.reduceat(side.astype(int), mesh.face_offsets[:-1]) > 0
+    polys = [p for p, k in zip(mesh.polygons(), keep, strict=True) if k]
+    used = np.unique(np.concatenate(polys))
+    remap = np.full(mesh.num_vertices, -1)
+    remap[used] = np.arange(used.size)
+    return PolyMesh.from_polygons(mesh.vertices[used], [remap[p] for p in polys])
+
+
+def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params) -> dict:
+    edit = stitch([a, b], models, params, align="none")
+    cut = len(boundary_edges(a)) + len(boundary_edges(b))
+    seam = boundary_edges(edit.mesh)
+    seam = seam[edit.junction[seam[:, 0]] & edit.junction[seam[:, 1]]]
+    naive_union = PolyMesh.from_polygons(
+        edit.mesh.vertices, [*a.polygons(), *[p + a.num_vertices for p in b.polygons()]]
+    )
+    return {
+        "seam_components": components_touching(edit.mesh, edit.junction),
+        "seam_boundary_edges": len(seam),
+        "cut_boundary_edges": cut,
+        "new_faces": int(edit.new.sum()),
+        "self_intersecting": self_intersecting_faces(edit.mesh),
+        "self_intersecting_halves": self_intersecting_faces(naive_union),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--meshes", type=Path, default=Path("/work/shared/meshes"))
+    ap.add_argument("--tflow", type=Path, default=ROOT / "build/tflow")
+    ap.add_argument("--tvae", type=Path, default=ROOT / "build/tvae")
+    ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
+    ap.add_argument("--max-vertices", type=int, default=1100)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    params = load_params(args.params)
+    models = Models.load(args.tflow, args.tvae)
+    meshes = dev_meshes(args.meshes, args.max_vertices)
+    names = list(meshes)
+    rows: dict[str, list] = {"stitch": [], "transform": []}
+    for k, name in enumerate(names):
+        m = meshes[name]
+        other = meshes[names[(k + 1) % len(names)]]
+        for mode, right in (("rejoin", m), ("swap", other)):
+            r = stitch_row(half(m, True), half(right, False), models, params)
+            rows["stitch"].append({"mesh": name, "mode": mode, **r})
+            print(json.dumps(rows["stitch"][-1]), flush=True)
+        q = float(np.quantile(m.vertices[:, 0], 0.7))
+        sel = select_vertices(f"box:{q},-1,-1,1,1,1", m.vertices)
+        edit = transform_part(m, sel, models, params, rotate=(2, 30.0))
+        rep = transform_report(m, edit, naive(m, sel, rotate=(2, 30.0)), transition_faces(m, sel))
+        rows["transform"].append({"mesh": name, "faces": m.num_faces, **rep})
+        print(json.dumps(rows["transform"][-1]), flush=True)
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(rows, indent=1, sort_keys=True))
+
+
+if __name__ == "__main__":
+    main()
