@@ -5,9 +5,10 @@ do not hold, one connected component, at most --max-vertices; each normalised to
 
 - Stitching: each mesh cut by the plane x = 0, the faces that straddle it removed (a gap
   of one face); ``rejoin``: its two halves stitched back; ``swap``: the left half of one
-  mesh with the right half of the next. Reported: components holding a junction vertex
-  (target 1), boundary edges at the seam (both ends junction vertices) against the
-  boundary edges the cut made, self-intersecting faces.
+  mesh with the right half of the next. The seam's vertices: the junction and the ends of
+  the halves' boundary edges (the same set whatever the junction rule). Reported: the
+  components holding a seam vertex (target 1), the boundary edges at the seam (both ends
+  seam vertices) against the halves' boundary edges, self-intersecting faces.
 - Part transformation: the vertices above the 70th percentile of x, rotated 30 degrees
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
   and the share of faces outside the transition region kept verbatim.
@@ -61,16 +62,19 @@ def half(mesh: PolyMesh, left: bool) -> PolyMesh:
     return PolyMesh.from_polygons(mesh.vertices[used], [remap[p] for p in polys])
 
 
-def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params) -> dict:
-    edit = stitch([a, b], models, params, align="none")
-    cut = len(boundary_edges(a)) + len(boundary_edges(b))
+def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params, radius: float, rings: int) -> dict:
+    edit = stitch([a, b], models, params, align="none", radius_scale=radius, rings=rings)
+    cut_a, cut_b = boundary_edges(a), boundary_edges(b)
+    near = edit.junction.copy()  # the seam: junction vertices and the cut's boundary vertices
+    near[np.r_[cut_a.reshape(-1), cut_b.reshape(-1) + a.num_vertices]] = True
     seam = boundary_edges(edit.mesh)
-    seam = seam[edit.junction[seam[:, 0]] & edit.junction[seam[:, 1]]]
+    seam = seam[near[seam[:, 0]] & near[seam[:, 1]]]
+    cut = len(cut_a) + len(cut_b)
     naive_union = PolyMesh.from_polygons(
         edit.mesh.vertices, [*a.polygons(), *[p + a.num_vertices for p in b.polygons()]]
     )
     return {
-        "seam_components": components_touching(edit.mesh, edit.junction),
+        "seam_components": components_touching(edit.mesh, near),
         "seam_boundary_edges": len(seam),
         "cut_boundary_edges": cut,
         "new_faces": int(edit.new.sum()),
@@ -86,6 +90,9 @@ def main() -> None:
     ap.add_argument("--tvae", type=Path, default=ROOT / "build/tvae")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     ap.add_argument("--max-vertices", type=int, default=1100)
+    ap.add_argument("--radius", type=float, default=2.0, help="junction radius / median edge")
+    ap.add_argument("--rings", type=int, default=1, help="junction growth in edge rings")
+    ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     params = load_params(args.params)
@@ -97,9 +104,13 @@ def main() -> None:
         m = meshes[name]
         other = meshes[names[(k + 1) % len(names)]]
         for mode, right in (("rejoin", m), ("swap", other)):
-            r = stitch_row(half(m, True), half(right, False), models, params)
+            r = stitch_row(
+                half(m, True), half(right, False), models, params, args.radius, args.rings
+            )
             rows["stitch"].append({"mesh": name, "mode": mode, **r})
             print(json.dumps(rows["stitch"][-1]), flush=True)
+        if args.no_transform:
+            continue
         q = float(np.quantile(m.vertices[:, 0], 0.7))
         sel = select_vertices(f"box:{q},-1,-1,1,1,1", m.vertices)
         edit = transform_part(m, sel, models, params, rotate=(2, 30.0))

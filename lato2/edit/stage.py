@@ -15,7 +15,7 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.edit.merge import Edit, Models
-from lato2.edit.quality import self_intersecting_faces, stretched_faces
+from lato2.edit.quality import boundary_edges, self_intersecting_faces, stretched_faces
 from lato2.edit.region import median_edge_length, transition_faces
 from lato2.edit.selection import SelectionError, parse_rotation, parse_translation, select_vertices
 from lato2.edit.stitch import ALIGNS, stitch
@@ -81,18 +81,22 @@ def stitch_files(
 
 
 def transform_report(mesh: PolyMesh, edit: Edit, naive_mesh: PolyMesh, cross: np.ndarray) -> dict:
-    """Stretched and self-intersecting faces of the naive result and ours, and the share of
-    the faces outside the transition region that the edit kept verbatim."""
+    """Stretched and self-intersecting faces of the naive result and ours, the share of the
+    faces outside the transition region that the edit kept verbatim, and the boundary edges
+    (holes the regeneration left show there; the naive result has the input's)."""
     unit = median_edge_length(mesh.vertices, mesh.edges())
     outside = [tuple(p.tolist()) for p, c in zip(mesh.polygons(), cross, strict=True) if not c]
     have = {tuple(p.tolist()) for p in edit.mesh.polygons()}
     kept = sum(p in have for p in outside) / max(len(outside), 1)
     return {
+        "input_stretched": stretched_faces(mesh, unit),
         "naive_stretched": stretched_faces(naive_mesh, unit),
         "ours_stretched": stretched_faces(edit.mesh, unit),
         "naive_self_intersecting": self_intersecting_faces(naive_mesh),
         "ours_self_intersecting": self_intersecting_faces(edit.mesh),
         "transition_faces": int(cross.sum()),
+        "input_boundary_edges": len(boundary_edges(mesh)),
+        "ours_boundary_edges": len(boundary_edges(edit.mesh)),
         "kept_outside_share": kept,
     }
 
