@@ -293,6 +293,7 @@ stages:
       - lato2/config
       - lato2/data
       - lato2/flow
+      - lato2/edit
       - lato2/generate
       - lato2/grid.py
       - lato2/mesh
@@ -343,6 +344,7 @@ stages:
       - lato2/config
       - lato2/data
       - lato2/flow
+      - lato2/edit
       - lato2/generate
       - lato2/grid.py
       - lato2/mesh

@@ -38,9 +38,15 @@ def generate(
     steps: StepsOpt = None,
     cfg: CfgOpt = None,
     seed: SeedOpt = None,
+    parts: Annotated[
+        int, typer.Option("--parts", min=1, help="K parts of S, N vertices each (K > 1)")
+    ] = 1,
+    part_connect: Annotated[
+        str, typer.Option("--part-connect", help="union (one T-Flow pass) or stitch")
+    ] = "union",
 ) -> None:
-    """A polygon mesh for a point cloud or mesh, with about N vertices, in the condition's
-    own frame."""
+    """A polygon mesh for a point cloud or mesh, with about N vertices (with --parts K, about
+    N per part), in the condition's own frame."""
     from lato2.generate.files import generate_file
     from lato2.generate.pipeline import Generated
     from lato2.vflow.stage import sampler_of
@@ -52,8 +58,9 @@ def generate(
 
     def work() -> Generated:
         return generate_file(
-            condition, out, num_vertices, models, p, sampler_of(p, steps, cfg, seed), say
-        )
+            condition, out, num_vertices, models, p, sampler_of(p, steps, cfg, seed), say,
+            parts, part_connect,
+        )  # fmt: skip
 
     g = run_stage("generate", work, _errors())
     typer.echo(

@@ -160,3 +160,27 @@ def test_commands_zero_rotation_is_the_input_and_bad_inputs_write_nothing(
     r = run(app, ["stitch", str(src), str(src), *common, "--out", str(tmp_path / "two.obj")])
     assert r.exit_code == 0, r.output
     assert "g kept" in (tmp_path / "two.obj").read_text()
+
+
+@pytest.mark.parametrize("k", [1, 2, 4])
+def test_the_partition_covers_every_cell_once_and_the_frames_invert(k: int) -> None:
+    from lato2.data.cells import point_cells
+    from lato2.generate.parts import PartFrame, crop_condition, partition_cells
+
+    pts = normalize(load_obj(FISH)).vertices
+    cells = point_cells(pts, 8, 1)
+    label = partition_cells(cells, k)
+    assert label.shape == (len(cells),) and set(label.tolist()) == set(range(k))
+    assert np.array_equal(label, partition_cells(cells, k))  # deterministic
+    covered = np.zeros(len(pts), int)
+    for j in range(k):
+        part = cells[label == j]
+        frame = PartFrame.of_cells(part, 8)
+        y = frame.to_part(pts)
+        assert np.allclose(frame.from_part(y), pts)
+        inside = crop_condition(pts, part, 8)
+        assert (np.abs(y[inside]) <= 0.5 + 1e-9).all()  # the part fills the cube
+        covered += inside
+    assert (covered == 1).all()  # every point in exactly one part (cells are disjoint)
+    with pytest.raises(ValueError):
+        partition_cells(cells, len(cells) + 1)

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
+from lato2.generate.parts import CONNECT, generate_parts
 from lato2.generate.pipeline import Generated, generate, load_models
 from lato2.mesh.io import MeshFormatError, load_mesh
 from lato2.mesh.normalize import bbox_transform
@@ -63,18 +64,27 @@ def generate_file(
     params: Params,
     sampler: Sampler,
     report: Callable[[str], None] | None = None,
+    parts: int = 1,
+    part_connect: str = "union",
 ) -> Generated:
-    """Generate a mesh for the condition file and write it to ``out`` (OBJ, PLY or GLB)."""
+    """Generate a mesh for the condition file and write it to ``out`` (OBJ, PLY or GLB);
+    ``parts`` > 1: part-wise (`lato2.generate.parts`), ``num_vertices`` per part."""
     out = Path(out)
     if out.suffix.lower() not in MESH_FORMATS:
         raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
+    if parts < 1 or part_connect not in CONNECT:
+        raise ValueError(f"--parts {parts} --part-connect {part_connect!r}: need K >= 1 and "
+                         f"one of {', '.join(CONNECT)}")  # fmt: skip
     pts, nrm = load_condition(condition, params.sample.num_points, sampler.seed)
     if len(pts) < 16:
         raise ValueError(f"{condition}: {len(pts)} points; a condition needs at least 16")
     centre, scale = bbox_transform(pts, str(condition))
     models = load_models(models_dir)
-    g = generate(
-        (pts - centre) / scale, nrm, num_vertices, models, params, sampler, "generate", report
-    )
+    x = (pts - centre) / scale
+    if parts > 1:
+        g = generate_parts(x, nrm, num_vertices, parts, models, params, sampler, part_connect,
+                           "generate", report)  # fmt: skip
+    else:
+        g = generate(x, nrm, num_vertices, models, params, sampler, "generate", report)
     save_mesh(out, g.mesh.with_vertices(g.mesh.vertices * scale + centre))
     return g
