@@ -12,6 +12,7 @@ stitches the parts (`lato2.edit.stitch`).
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -102,6 +103,7 @@ def generate_parts(
     if connect not in CONNECT:
         raise ValueError(f"--part-connect must be one of {', '.join(CONNECT)}, got {connect!r}")
     say = report or (lambda _: None)
+    t0 = time.perf_counter()
     res = models.vflow.config.latent_res
     cells = PointStructure(sampler.dilation)(np.asarray(points, np.float32), res)
     label = partition_cells(cells, parts)
@@ -123,6 +125,7 @@ def generate_parts(
         tf = (models.tflow, models.tflow_stats, models.tvae)
         if connect == "union":
             v = np.concatenate([f.from_part(p) for f, p in zip(frames, pieces, strict=True)])
+            v = np.clip(v, -0.5, 0.5)  # a part's decoding may reach just past its box
             same = models.tflow.config.cg_res == res
             mesh = connect_loaded(v, *tf, params, None, sampler.seed,
                                   structure=cells if same else None, key=key)  # fmt: skip
@@ -133,4 +136,4 @@ def generate_parts(
                 meshes.append(m.with_vertices(f.from_part(m.vertices)))
             mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
-    return Generated(mesh, cells)
+    return Generated(mesh, cells, {"parts": time.perf_counter() - t0})
