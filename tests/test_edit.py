@@ -184,3 +184,12 @@ def test_the_partition_covers_every_cell_once_and_the_frames_invert(k: int) -> N
     assert (covered == 1).all()  # every point in exactly one part (cells are disjoint)
     with pytest.raises(ValueError):
         partition_cells(cells, len(cells) + 1)
+
+
+def test_generate_rejects_a_bad_part_connect_and_writes_nothing(tmp_path: Path) -> None:
+    out = tmp_path / "g.obj"
+    args = ["generate", "--condition", str(FISH), "--num-vertices", "50", "--out", str(out),
+            "--models", str(tmp_path), "--parts", "2", "--part-connect", "glue"]  # fmt: skip
+    r = CliRunner().invoke(app, args)
+    assert r.exit_code == 1 and len(r.output.strip().splitlines()) == 1, r.output
+    assert not out.exists()
