@@ -193,3 +193,20 @@ def test_generate_rejects_a_bad_part_connect_and_writes_nothing(tmp_path: Path) 
     r = CliRunner().invoke(app, args)
     assert r.exit_code == 1 and len(r.output.strip().splitlines()) == 1, r.output
     assert not out.exists()
+
+
+def test_new_faces_are_marked_by_face_group_and_colour(tmp_path: Path) -> None:
+    from lato2.edit.io import save_marked
+    from lato2.mesh.io import load_mesh
+
+    mesh = _grid(3, 3, 0.0)  # four quads; the last two "new"
+    new = np.array([False, False, True, True])
+    save_marked(tmp_path / "m.obj", mesh, new)
+    text = (tmp_path / "m.obj").read_text()
+    assert text.index("g kept") < text.index("g new") and text.count("\ng ") == 2
+    back = load_obj(tmp_path / "m.obj")
+    assert np.array_equal(back.face_index, mesh.face_index)
+    save_marked(tmp_path / "m.ply", mesh, new)
+    assert load_mesh(tmp_path / "m.ply").num_faces == 8  # fan triangles
+    with pytest.raises(ValueError):
+        save_marked(tmp_path / "m.obj", mesh, np.array([True, False, False, False]))

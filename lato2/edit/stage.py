@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from lato2.config import Params
+from lato2.edit.io import save_marked
 from lato2.edit.merge import Edit, Models
 from lato2.edit.quality import boundary_edges, self_intersecting_faces, stretched_faces
 from lato2.edit.region import median_edge_length, transition_faces
@@ -21,7 +22,7 @@ from lato2.edit.selection import SelectionError, parse_rotation, parse_translati
 from lato2.edit.stitch import ALIGNS, stitch
 from lato2.edit.transform import naive, transform_part
 from lato2.mesh.io import MeshFormatError, load_mesh
-from lato2.mesh.points import MESH_FORMATS, save_mesh
+from lato2.mesh.points import MESH_FORMATS
 from lato2.mesh.polymesh import PolyMesh
 
 
@@ -49,7 +50,7 @@ def read_mesh(path: str | Path) -> PolyMesh:
 
 
 def _write(out: Path, edit: Edit) -> dict[str, Any]:
-    save_mesh(out, edit.mesh, edit.new)
+    save_marked(out, edit.mesh, edit.new)
     return {
         "vertices": edit.mesh.num_vertices,
         "faces": edit.mesh.num_faces,
@@ -69,7 +70,7 @@ def stitch_files(
     steps: int | None = None,
     seed: int | None = None,
 ) -> dict[str, Any]:
-    """`lato2 stitch`: the stitched mesh to ``out`` (new faces marked, `save_mesh`)."""
+    """`lato2 stitch`: the stitched mesh to ``out`` (new faces marked, `save_marked`)."""
     out = check_output(out)
     if len(inputs) < 2:
         raise ValueError("stitch needs at least two meshes")

@@ -6,7 +6,6 @@ polygons (and hence the ground-truth edge set) are kept.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -76,21 +75,13 @@ def load_obj(path: str | Path) -> PolyMesh:
     return parse_obj(text)
 
 
-def format_obj(mesh: PolyMesh, groups: Sequence[str] | None = None) -> str:
-    """Deterministic text: same mesh, same bytes (``%.9g`` round-trips float32 exactly).
-    ``groups``: a face group name per face (editing marks its new faces so), written as a
-    ``g`` line wherever the name changes."""
-    if groups is not None and len(groups) != mesh.num_faces:
-        raise ValueError(f"{len(groups)} group names for {mesh.num_faces} faces")
+def format_obj(mesh: PolyMesh) -> str:
+    """Deterministic text: same mesh, same bytes (``%.9g`` round-trips float32 exactly)."""
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in mesh.vertices.tolist()]
-    current = None
-    for k, p in enumerate(mesh.polygons()):
-        if groups is not None and groups[k] != current:
-            current = groups[k]
-            lines.append(f"g {current}")
+    for p in mesh.polygons():
         lines.append("f " + " ".join(str(i + 1) for i in p.tolist()))
     return "\n".join(lines) + "\n"
 
 
-def save_obj(path: str | Path, mesh: PolyMesh, groups: Sequence[str] | None = None) -> None:
-    write_text(path, format_obj(mesh, groups))
+def save_obj(path: str | Path, mesh: PolyMesh) -> None:
+    write_text(path, format_obj(mesh))

@@ -19,8 +19,6 @@ from lato2.utils.atomic import atomic_path
 
 POINT_FORMATS = (".ply", ".obj", ".xyz", ".txt", ".npy")
 MESH_FORMATS = (".obj", ".ply", ".glb")
-NEW_COLOUR = np.array([220, 40, 40, 255], np.uint8)  # RGBA of marked (new) faces
-KEPT_COLOUR = np.array([180, 180, 180, 255], np.uint8)
 
 
 def _obj_vertices(path: Path) -> np.ndarray:
@@ -80,25 +78,18 @@ def load_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     return a, normals
 
 
-def save_mesh(path: str | Path, mesh: PolyMesh, marked: np.ndarray | None = None) -> None:
-    """OBJ keeps the polygons; PLY and GLB go through trimesh as fan triangles. Atomic.
-
-    ``marked`` [F] bool (editing: the regenerated faces): OBJ puts them in face group
-    ``new`` (the rest in ``kept``); PLY and GLB colour them red (the rest grey)."""
+def save_mesh(path: str | Path, mesh: PolyMesh) -> None:
+    """OBJ keeps the polygons; PLY and GLB go through trimesh as fan triangles. Atomic."""
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in MESH_FORMATS:
         raise MeshFormatError(f"{path}: unsupported output {ext!r} (use {', '.join(MESH_FORMATS)})")
     if ext == ".obj":
-        names = None if marked is None else ["new" if m else "kept" for m in marked.tolist()]
-        save_obj(path, mesh, names)
+        save_obj(path, mesh)
         return
     import trimesh
 
-    tris, poly = mesh.triangulate()
-    colours = None
-    if marked is not None:
-        colours = np.where(np.asarray(marked, bool)[poly, None], NEW_COLOUR, KEPT_COLOUR)
-    tm = trimesh.Trimesh(mesh.vertices, tris, face_colors=colours, process=False)
+    tris, _ = mesh.triangulate()
+    tm = trimesh.Trimesh(mesh.vertices, tris, process=False)
     with atomic_path(path) as tmp:
         tm.export(str(tmp), file_type=ext[1:])

@@ -1,0 +1,56 @@
+"""Writing an edited mesh with its new faces marked (kept here, not in `lato2.mesh`, so
+that editing changes no code the data stages depend on).
+
+OBJ: the kept faces in face group ``kept``, the regenerated ones in ``new`` (polygons kept,
+`format_obj`'s bytes otherwise). PLY / GLB (fan triangles, as `save_mesh`): new faces red
+(RGBA `NEW_COLOUR`), kept ones grey.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from lato2.mesh.obj import format_obj
+from lato2.mesh.points import MESH_FORMATS
+from lato2.mesh.polymesh import PolyMesh
+from lato2.utils.atomic import atomic_path, write_text
+
+NEW_COLOUR = np.array([220, 40, 40, 255], np.uint8)
+KEPT_COLOUR = np.array([180, 180, 180, 255], np.uint8)
+
+
+def grouped_obj(mesh: PolyMesh, new: np.ndarray) -> str:
+    """`format_obj` text with a ``g kept`` / ``g new`` line where each group starts; the new
+    faces must come after the kept ones (as `merge.regenerate` orders them)."""
+    new = np.asarray(new, bool)
+    if new.size and (np.diff(new.astype(int)) < 0).any():
+        raise ValueError("new faces must follow the kept ones")
+    lines = format_obj(mesh).splitlines()
+    first = next((k for k, line in enumerate(lines) if line.startswith("f ")), len(lines))
+    n_kept = int((~new).sum())
+    groups = [(first + n_kept, "g new")] if new.any() else []
+    if n_kept:
+        groups.append((first, "g kept"))
+    for at, line in sorted(groups, reverse=True):
+        lines.insert(at, line)
+    return "\n".join(lines) + "\n"
+
+
+def save_marked(path: str | Path, mesh: PolyMesh, new: np.ndarray) -> None:
+    """The mesh to OBJ, PLY or GLB with its ``new`` [F] faces marked (module docstring)."""
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in MESH_FORMATS:
+        raise ValueError(f"{path}: output must be one of {', '.join(MESH_FORMATS)}")
+    if ext == ".obj":
+        write_text(path, grouped_obj(mesh, new))
+        return
+    import trimesh
+
+    tris, poly = mesh.triangulate()
+    colours = np.where(np.asarray(new, bool)[poly, None], NEW_COLOUR, KEPT_COLOUR)
+    tm = trimesh.Trimesh(mesh.vertices, tris, face_colors=colours, process=False)
+    with atomic_path(path) as tmp:
+        tm.export(str(tmp), file_type=ext[1:])
