@@ -108,6 +108,28 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     }
     assert (tmp_path / "g" / "gallery.png").read_bytes()[:4] == b"\x89PNG"
     assert len(list((tmp_path / "g" / "meshes").glob("*.obj"))) == 1
+    # a mesh whose decoder gives < 3 vertices is recorded with the worst scores; the stage
+    # still finishes (CI once lost the whole generate stage to one such mesh)
+    from lato2.generate import pipeline as gen_pipeline
+    from lato2.tvae.evaluate import NO_SURFACE
+
+    real = gen_pipeline.generate_vertices
+
+    def one_vertex(*a, **k):  # noqa: ANN002, ANN003, ANN202
+        c, f, v = real(*a, **k)
+        return c, f, v[:1]
+
+    gen_pipeline.generate_vertices = one_vertex
+    try:
+        r = CliRunner().invoke(app, [*ev[:-6], "--out", str(tmp_path / "g1" / "metrics.json"),
+                                     "--meshes", str(tmp_path / "g1" / "meshes"),
+                                     "--gallery", str(tmp_path / "g1" / "gallery.png")])  # fmt: skip
+    finally:
+        gen_pipeline.generate_vertices = real
+    assert r.exit_code == 0, r.output
+    g1 = json.loads((tmp_path / "g1" / "metrics.json").read_text())
+    assert g1["num_meshes"] == 1 and g1["cd_l1"] == NO_SURFACE["cd_l1"]
+    assert g1["per_mesh"][0]["generated"] == 1
     r = CliRunner().invoke(app, ["evaluate", "--store", str(store), *models, "--generated",
                                  str(tmp_path / "g"), "--out", str(tmp_path / "t.json")])  # fmt: skip
     assert r.exit_code == 0, r.output

@@ -21,7 +21,7 @@ import numpy as np
 from lato2.config import Params
 from lato2.data.store import SampleStore
 from lato2.generate.anchor import poisson_mesh
-from lato2.generate.pipeline import Models, generate
+from lato2.generate.pipeline import Models, TooFewVertices, generate
 from lato2.generate.plot import GalleryRow
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sampling import triangle_frames
@@ -80,18 +80,25 @@ def evaluate_mesh(
     )
     n = max(4, round(scale * int(item["num_vertices"])))
     pts, nrm = condition_pool(item)
-    g = generate(pts, nrm, n, models, params, sampler, item["id"], structure_points=item["points"])
-    s: dict[str, Any] = dict(surface_scores(g.mesh, truth, params))
+    t0 = time.perf_counter()
+    try:
+        ours = generate(
+            pts, nrm, n, models, params, sampler, item["id"], structure_points=item["points"]
+        ).mesh
+    except TooFewVertices as err:  # no mesh at all: scored the worst, never skipped
+        ours = PolyMesh(err.vertices, np.zeros(0, np.int64), np.zeros(0, np.int64))
+    seconds = time.perf_counter() - t0
+    s: dict[str, Any] = dict(surface_scores(ours, truth, params))
     s.update(
         requested=n,
-        generated=g.mesh.num_vertices,
-        boundary_edge_share=boundary_edge_share(g.mesh),
+        generated=ours.num_vertices,
+        boundary_edge_share=boundary_edge_share(ours),
         gt_boundary_edge_share=boundary_edge_share(truth),
-        quad_share=quad_share(g.mesh),
+        quad_share=quad_share(ours),
         gt_quad_share=quad_share(truth),
-        num_polygons=g.mesh.num_faces,
+        num_polygons=ours.num_faces,
         gt_num_polygons=truth.num_faces,
-        seconds=sum(g.seconds.values()),
+        seconds=seconds,
     )
     if anchor:
         t0 = time.perf_counter()
@@ -104,7 +111,7 @@ def evaluate_mesh(
             poisson_num_polygons=p.num_faces,
             poisson_boundary_edge_share=boundary_edge_share(p),
         )
-    return MeshRecord(item["id"], n, s, g.mesh, truth, pts)
+    return MeshRecord(item["id"], n, s, ours, truth, pts)
 
 
 def summarize(records: Sequence[MeshRecord], anchor: bool = True) -> dict[str, Any]:

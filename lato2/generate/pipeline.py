@@ -71,6 +71,16 @@ def max_vertices(structure: np.ndarray, models: Models) -> int:
     return len(structure) * (models.vvae.fine_res // models.vvae.latent_res) ** 3
 
 
+class TooFewVertices(ValueError):
+    """The V-VAE decoded fewer than 3 vertices, so there is no mesh to connect. `lato2
+    generate` reports it in one line; evaluation records it as a mesh with no surface (the
+    worst scores), so one such mesh never stops a stage."""
+
+    def __init__(self, vertices: np.ndarray) -> None:
+        self.vertices = np.asarray(vertices, np.float64).reshape(-1, 3)
+        super().__init__(f"the decoder gave {len(self.vertices)} vertices; a mesh needs at least 3")
+
+
 def generate(
     points: np.ndarray,
     normals: np.ndarray | None,
@@ -108,7 +118,7 @@ def generate(
         seconds["vertices"] = time.perf_counter() - t0
         say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
         if len(v) < 3:
-            raise ValueError(f"the decoder gave {len(v)} vertices; a mesh needs at least 3")
+            raise TooFewVertices(v)
         t0 = time.perf_counter()
         same_grid = models.tflow.config.cg_res == models.vflow.config.latent_res
         mesh = connect_loaded(
