@@ -1,6 +1,6 @@
 """Dev-set figures of issue 14's editing (docs/experiments.md, Session 8, "Editing").
 
-Meshes: real meshes of a folder (default /work/shared/meshes) that data/raw and tests/data
+Meshes: real meshes of the --meshes folder that data/raw and tests/data
 do not hold, one connected component, at most --max-vertices; each normalised to the cube.
 
 - Stitching: each mesh cut by the plane x = 0, the faces that straddle it removed (a gap
@@ -13,7 +13,7 @@ do not hold, one connected component, at most --max-vertices; each normalised to
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
   and the share of faces outside the transition region kept verbatim.
 
-    python scripts/edit_dev.py --tflow /work/main/build/tflow --tvae /work/main/build/tvae
+    python scripts/edit_dev.py --meshes DIR --tflow build/tflow --tvae build/tvae
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params, radius: float, 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--meshes", type=Path, default=Path("/work/shared/meshes"))
+    ap.add_argument("--meshes", type=Path, required=True, help="folder of dev meshes")
     ap.add_argument("--tflow", type=Path, default=ROOT / "build/tflow")
     ap.add_argument("--tvae", type=Path, default=ROOT / "build/tvae")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")

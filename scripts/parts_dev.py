@@ -4,7 +4,7 @@ Per dev mesh (one-component OBJ of --meshes, not in data/raw or tests/data, at m
 --max-vertices), the condition is its surface sample (as `lato2 generate` takes a mesh);
 N is --num-vertices; reported: vertices, faces and CD-L1 against the normalised mesh.
 
-    python scripts/parts_dev.py --models /work/main/build --out build/parts_dev.json
+    python scripts/parts_dev.py --meshes DIR --models build --out build/parts_dev.json
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--meshes", type=Path, default=Path("/work/shared/meshes"))
+    ap.add_argument("--meshes", type=Path, required=True, help="folder of dev meshes")
     ap.add_argument("--models", type=Path, default=ROOT / "build")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     ap.add_argument("--max-vertices", type=int, default=1100)
