@@ -108,7 +108,7 @@ class TFlow(nn.Module):
         if basis is None:
             out = FlowOutput(self.out(x).masked_fill(pad, 0.0))
         else:
-            logits = self.pair_head(x, basis.nbr, basis.feats)
+            logits = self.pair_head(x, basis.nbr, basis.feats, basis.ok)
             z0 = basis.latent(torch.sigmoid(logits) * basis.ok).masked_fill(pad, 0.0)
             v = (z_t - z0) / t.clamp_min(T_MIN)[:, None, None].to(z_t.dtype)
             out = FlowOutput(v.masked_fill(pad, 0.0), z0, logits)

@@ -5,6 +5,12 @@ token states (so the noisy latent and the context reach the decision) and ``g_ik
 candidate's position-only features (`pair_features`). The first layer is split as in the
 T-VAE's `EdgeHead`: ``A h`` and ``B h`` are computed once per vertex. Rows are i's own
 candidates, so the head is not symmetric; each row feeds only i's latent (`LatentBasis`).
+
+The per-pair layers run on the real pairs only (``ok``): a token-budget pack pads each mesh
+to the longest of its pack, and about half of a pack's pair slots are padding or missing
+candidates of small meshes. The head is most of a training step's FLOPs, so this is the
+saving that pays; padded slots get logit 0, which nothing reads (the basis atoms and the
+pair loss are zero there).
 """
 
 from __future__ import annotations
@@ -28,14 +34,18 @@ class PairHead(nn.Module):
         self.out = nn.Linear(hidden, 1)
         nn.init.constant_(self.out.bias, prior_logit)
 
-    def forward(self, h: Tensor, nbr: Tensor, feats: Tensor) -> Tensor:
+    def forward(self, h: Tensor, nbr: Tensor, feats: Tensor, ok: Tensor) -> Tensor:
         """Logits ``[B,N,K]`` from states ``h [B,N,D]``, candidates ``nbr [B,N,K]`` and
-        features ``feats [B,N,K,F]``."""
+        features ``feats [B,N,K,F]``; only pairs with ``ok [B,N,K]`` are computed."""
         b, n, k = nbr.shape
-        q = self.proj_j(h).reshape(b * n, -1)
-        rows = (nbr + (n * torch.arange(b, device=nbr.device)).reshape(b, 1, 1)).reshape(-1)
-        qj = q.index_select(0, rows).reshape(b, n, k, -1)  # index_select: a fixed-order backward
-        x = F.relu(self.proj_i(h)[:, :, None] + qj + self.geo(feats.to(h.dtype)))
+        real = ok.reshape(-1).nonzero().squeeze(1)  # flat (vertex, slot) indices
+        cols = (nbr + (n * torch.arange(b, device=nbr.device)).reshape(b, 1, 1)).reshape(-1)
+        # index_select everywhere: its backward accumulates in a fixed order (determinism)
+        hi = self.proj_i(h).reshape(b * n, -1).index_select(0, real // k)
+        hj = self.proj_j(h).reshape(b * n, -1).index_select(0, cols.index_select(0, real))
+        g = feats.reshape(b * n * k, -1).index_select(0, real).to(h.dtype)
+        x = F.relu(hi + hj + self.geo(g))
         for layer in self.hidden:
             x = F.relu(layer(x))
-        return self.out(x).squeeze(-1)
+        out = self.out(x).squeeze(-1)
+        return out.new_zeros(b * n * k).index_copy(0, real, out).reshape(b, n, k)
