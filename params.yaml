@@ -319,4 +319,4 @@ generate:
   gallery_meshes: 8
   count_scales: [0.5, 1.0, 2.0]
   poisson_depth: 8
-  num_threads: 1
+  num_threads: 0  # torch default: every core (one process; inference only)

@@ -7,9 +7,6 @@ from typing import Annotated
 
 import typer
 
-from lato2.data.store_index import merge_store
-from lato2.data.store_write import sample_folders
-from lato2.distributed.executor import EXECUTOR_ERRORS
 from pipeline.common import (
     STAGE_ERRORS,
     ExecutorOpt,
@@ -53,9 +50,12 @@ def sample(
     run `lato2 sample-merge --out STORE` once every job has finished. With --executor dask,
     every shard runs as a task on a Dask cluster, then the merge.
     """
+    from lato2.data.store_write import sample_folders  # lazy: the CLI starts fast
+
     p = params_or_exit(params)
     ex = executor_or_exit(p, executor, scheduler, shard_index, shard_count)
     if ex.kind == "dask":
+        from lato2.distributed.executor import EXECUTOR_ERRORS
         from lato2.distributed.sample import sample_on_cluster
 
         summary = run_stage(
@@ -74,6 +74,8 @@ def sample(
 
 def sample_merge(out: StoreOpt = Path("build/samples")) -> None:
     """Write index.json, manifest.csv, summary.json and report.json from the partial indexes."""
+    from lato2.data.store_index import merge_store
+
     summary = run_stage("sample", lambda: merge_store(out))
     _echo_summary(out, summary)
 

@@ -7,7 +7,6 @@ from typing import Annotated
 
 import typer
 
-from lato2.synth.generate import synth_folder
 from pipeline.common import ParamsOpt, params_or_exit
 
 OutOpt = Annotated[Path, typer.Option("--out", help="output folder (meshes/, manifest.csv, ...)")]
@@ -15,6 +14,8 @@ OutOpt = Annotated[Path, typer.Option("--out", help="output folder (meshes/, man
 
 def synth(out: OutOpt = Path("build/synth"), params: ParamsOpt = Path("params.yaml")) -> None:
     """Generate synth.count procedural meshes seeded by the top-level seed."""
+    from lato2.synth.generate import synth_folder  # lazy: the CLI starts fast
+
     p = params_or_exit(params)
     summary = synth_folder(out, p.synth, p.seed)
     typer.echo(

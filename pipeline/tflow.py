@@ -121,7 +121,7 @@ def connect(
 ) -> None:
     """A polygon mesh for any vertex set: the vertices are normalised into the model's frame,
     connected, and the mesh is mapped back to their frame."""
-    from lato2.tflow.stage import connect_file
+    from lato2.tflow.connect import connect_file
 
     p = params_or_exit(params)
 

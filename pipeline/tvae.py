@@ -7,8 +7,6 @@ from typing import Annotated
 
 import typer
 
-from lato2.nn.io import ModelIOError
-from lato2.tvae.stage import eval_tvae, train_tvae
 from pipeline.common import (
     STAGE_ERRORS,
     CheckpointOpt,
@@ -39,6 +37,8 @@ def train(
         p.tvae.train,
         ["train-tvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
     )
+    from lato2.tvae.stage import train_tvae  # lazy: the CLI starts fast
+
     metrics = run_stage("train-tvae", lambda: train_tvae(store, out, p))
     if metrics:
         _echo("train-tvae", metrics, out)
@@ -60,6 +60,9 @@ def evaluate(
     The model's own config sets the decoding (threshold, pair mode); PARAMS gives face
     recovery (topo), metrics.num_points and the seed of the surface samples."""
     p = params_or_exit(params)
+    from lato2.nn.io import ModelIOError
+    from lato2.tvae.stage import eval_tvae
+
     errors = (*STAGE_ERRORS, ModelIOError)
     metrics = run_stage(
         "eval-tvae", lambda: eval_tvae(checkpoint, store, out, p, split, latent_noise), errors

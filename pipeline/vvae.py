@@ -7,8 +7,6 @@ from typing import Annotated
 
 import typer
 
-from lato2.nn.io import ModelIOError
-from lato2.vvae.stage import eval_vvae, train_vvae
 from pipeline.common import (
     STAGE_ERRORS,
     CheckpointOpt,
@@ -39,6 +37,8 @@ def train(
         p.vvae.train,
         ["train-vvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
     )
+    from lato2.vvae.stage import train_vvae  # lazy: the CLI starts fast
+
     metrics = run_stage("train-vvae", lambda: train_vvae(store, out, p))
     if metrics:
         _echo("train-vvae", metrics, out)
@@ -53,6 +53,9 @@ def evaluate(
 ) -> None:
     """Encode and decode every mesh of STORE (or of one split); mean vertex scores to OUT."""
     p = params_or_exit(params)
+    from lato2.nn.io import ModelIOError
+    from lato2.vvae.stage import eval_vvae
+
     errors = (*STAGE_ERRORS, ModelIOError)
     metrics = run_stage("eval-vvae", lambda: eval_vvae(checkpoint, store, out, p, split), errors)
     _echo("eval-vvae", metrics, out)

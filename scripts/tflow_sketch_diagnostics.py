@@ -26,8 +26,8 @@ from lato2.metrics.sets import set_prf
 from lato2.nn.io import load_checked
 from lato2.nn.masks import AdjacencyMask
 from lato2.tflow.basis import latent_basis, neighbour_labels
+from lato2.tflow.connect import load_tflow
 from lato2.tflow.occupancy import occupancy_grid
-from lato2.tflow.stage import load_tflow
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.model import TVAE
 

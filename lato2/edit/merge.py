@@ -18,9 +18,9 @@ from lato2.config import Params
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
+from lato2.tflow.connect import connect_edges, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.tflow.stage import connect_edges, load_tflow
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 

@@ -23,8 +23,7 @@ from lato2.edit.merge import Models as EditModels
 from lato2.edit.stitch import stitch
 from lato2.generate.pipeline import Generated, Models
 from lato2.grid import voxelize
-from lato2.tflow.stage import connect_loaded
-from lato2.utils.threads import torch_threads
+from lato2.tflow.connect import connect_loaded
 from lato2.vflow.evaluate import Sampler, generate_vertices
 from lato2.vflow.structure import PointStructure
 
@@ -108,32 +107,31 @@ def generate_parts(
     cells = PointStructure(sampler.dilation)(np.asarray(points, np.float32), res)
     label = partition_cells(cells, parts)
     pieces, frames = [], []
-    with torch_threads(params.vflow.num_threads):
-        for j in range(parts):
-            frame = PartFrame.of_cells(cells[label == j], res)
-            inside = crop_condition(points, cells[label == j], res)
-            if inside.sum() < 16:
-                raise ValueError(f"part {j}: {int(inside.sum())} condition points; need 16")
-            nrm = None if normals is None else normals[inside]
-            _, _, v = generate_vertices(
-                models.vflow, models.vvae, models.vflow_stats, frame.to_part(points[inside]),
-                nrm, num_vertices, sampler, f"{key}/part{j}",
-            )  # fmt: skip
-            say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
-            pieces.append(v)
-            frames.append(frame)
-        tf = (models.tflow, models.tflow_stats, models.tvae)
-        if connect == "union":
-            v = np.concatenate([f.from_part(p) for f, p in zip(frames, pieces, strict=True)])
-            v = np.clip(v, -0.5, 0.5)  # a part's decoding may reach just past its box
-            same = models.tflow.config.cg_res == res
-            mesh = connect_loaded(v, *tf, params, None, sampler.seed,
-                                  structure=cells if same else None, key=key)  # fmt: skip
-        else:
-            meshes = []
-            for j, (f, p) in enumerate(zip(frames, pieces, strict=True)):
-                m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
-                meshes.append(m.with_vertices(f.from_part(m.vertices)))
-            mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
+    for j in range(parts):
+        frame = PartFrame.of_cells(cells[label == j], res)
+        inside = crop_condition(points, cells[label == j], res)
+        if inside.sum() < 16:
+            raise ValueError(f"part {j}: {int(inside.sum())} condition points; need 16")
+        nrm = None if normals is None else normals[inside]
+        _, _, v = generate_vertices(
+            models.vflow, models.vvae, models.vflow_stats, frame.to_part(points[inside]),
+            nrm, num_vertices, sampler, f"{key}/part{j}",
+        )  # fmt: skip
+        say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
+        pieces.append(v)
+        frames.append(frame)
+    tf = (models.tflow, models.tflow_stats, models.tvae)
+    if connect == "union":
+        v = np.concatenate([f.from_part(p) for f, p in zip(frames, pieces, strict=True)])
+        v = np.clip(v, -0.5, 0.5)  # a part's decoding may reach just past its box
+        same = models.tflow.config.cg_res == res
+        mesh = connect_loaded(v, *tf, params, None, sampler.seed,
+                              structure=cells if same else None, key=key)  # fmt: skip
+    else:
+        meshes = []
+        for j, (f, p) in enumerate(zip(frames, pieces, strict=True)):
+            m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
+            meshes.append(m.with_vertices(f.from_part(m.vertices)))
+        mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

@@ -20,10 +20,9 @@ from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
+from lato2.tflow.connect import connect_loaded, load_tflow
 from lato2.tflow.model import TFlow
-from lato2.tflow.stage import connect_loaded, load_tflow
 from lato2.tvae.model import TVAE
-from lato2.utils.threads import torch_threads
 from lato2.vflow.evaluate import Sampler, generate_vertices
 from lato2.vflow.model import VFlow
 from lato2.vflow.stage import load_vflow
@@ -109,22 +108,21 @@ def generate(
         )
     seconds["structure"] = time.perf_counter() - t0
     say(f"structure S: {len(cells)} cells ({seconds['structure']:.2f} s)")
-    with torch_threads(params.vflow.num_threads):
-        t0 = time.perf_counter()
-        _, _, v = generate_vertices(
-            models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
-            sampler, key, structure_points=src,
-        )  # fmt: skip
-        seconds["vertices"] = time.perf_counter() - t0
-        say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
-        if len(v) < 3:
-            raise TooFewVertices(v)
-        t0 = time.perf_counter()
-        same_grid = models.tflow.config.cg_res == models.vflow.config.latent_res
-        mesh = connect_loaded(
-            v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
-            structure=cells if same_grid else None, key=key,
-        )  # fmt: skip
+    t0 = time.perf_counter()
+    _, _, v = generate_vertices(
+        models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
+        sampler, key, structure_points=src,
+    )  # fmt: skip
+    seconds["vertices"] = time.perf_counter() - t0
+    say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
+    if len(v) < 3:
+        raise TooFewVertices(v)
+    t0 = time.perf_counter()
+    same_grid = models.tflow.config.cg_res == models.vflow.config.latent_res
+    mesh = connect_loaded(
+        v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
+        structure=cells if same_grid else None, key=key,
+    )  # fmt: skip
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)

@@ -18,32 +18,14 @@ import torch
 from lato2.config import Params
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
+from lato2.tflow.connect import predict_edges
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, sample_latent
+from lato2.tflow.sample import LatentStats
 from lato2.train import to_device
 from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
 from lato2.tvae.model import TVAE
-from lato2.tvae.pairs import PairScores
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs
 from lato2.vvae.model import VVAE, decoded_vertices
-
-
-def predict_edges(
-    tflow: TFlow,
-    tvae: TVAE,
-    stats: LatentStats,
-    vertices: np.ndarray,
-    occupancy: np.ndarray | None,
-    steps: int,
-    rescale: float,
-    seed: int,
-    key: str,
-    hold: tuple[np.ndarray, np.ndarray] | None = None,
-) -> PairScores:
-    """Edges for a bare vertex set: T-Flow latent (``hold``: the latents of a known part,
-    see `sample_latent`), then the T-VAE decoder."""
-    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
-    return tvae.decode_edges(vertices, z)
 
 
 @torch.no_grad()

@@ -1,4 +1,5 @@
-"""Stage logic of `lato2 train-tflow`, `lato2 eval-tflow` and `lato2 connect`.
+"""Stage logic of `lato2 train-tflow`, `lato2 eval-tflow` and `lato2 eval-anchor`
+(`lato2 connect` is in `lato2.tflow.connect`).
 
 ``train_tflow`` writes into ``out``: ``model.json`` + ``model.safetensors``,
 ``latent_stats.json`` (the train-split T-VAE latent stats the flow samples in),
@@ -13,28 +14,22 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from lato2.config import Params
 from lato2.data.latents import open_latents
 from lato2.data.store import SampleStore, open_store
-from lato2.mesh.normalize import bbox_transform
-from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
-from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import evaluate_anchor
 from lato2.tflow.basis import latent_basis
+from lato2.tflow.connect import load_tflow
 from lato2.tflow.data import PackDataset, collate_packs
-from lato2.tflow.evaluate import evaluate_meshes, predict_edges, split_by_size
+from lato2.tflow.evaluate import evaluate_meshes, split_by_size
 from lato2.tflow.loss import loss_fn
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, structure_of
-from lato2.topology.faces import recover_faces
+from lato2.tflow.sample import LatentStats
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.tvae.evaluate import mean_scores
 from lato2.tvae.model import TVAE
-from lato2.tvae.pairs import PairScores
 from lato2.tvae.plot import wireframe_png
 from lato2.tvae.stage import plot_indices
 from lato2.utils.atomic import write_bytes, write_json
@@ -121,10 +116,6 @@ def _train(
     return metrics
 
 
-def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
-    return load_checked(directory, TFlow), LatentStats.load(directory)
-
-
 def eval_tflow(
     checkpoint: str | Path,
     store_path: str | Path,
@@ -164,90 +155,3 @@ def eval_anchor(
     metrics = mean_scores(evaluate_anchor(anchor, store, store.split_indices(split), params))
     write_json(out, metrics)
     return metrics
-
-
-def connect(
-    vertices: np.ndarray,
-    tflow_dir: str | Path,
-    tvae_dir: str | Path,
-    params: Params,
-    steps: int | None = None,
-    seed: int | None = None,
-) -> PolyMesh:
-    """A polygon mesh for a bare vertex set ``[N,3]`` already in [-0.5, 0.5]: the T-Flow
-    samples a latent (c_g from the vertices' own coarse cells), the T-VAE decoder gives edges,
-    face recovery gives polygons."""
-    tflow, stats = load_tflow(tflow_dir)
-    tvae = load_checked(tvae_dir, TVAE)
-    return connect_loaded(vertices, tflow, stats, tvae, params, steps, seed)
-
-
-def connect_loaded(
-    vertices: np.ndarray,
-    tflow: TFlow,
-    stats: LatentStats,
-    tvae: TVAE,
-    params: Params,
-    steps: int | None = None,
-    seed: int | None = None,
-    structure: np.ndarray | None = None,
-    key: str = "connect",
-) -> PolyMesh:
-    """`connect` with loaded models; ``structure`` (cells at ``cg_res``) is c_g's S, by
-    default the vertices' own cells (generation passes the condition's S)."""
-    v = np.asarray(vertices, np.float64)
-    pred = connect_edges(vertices, tflow, stats, tvae, params, steps, seed, structure, key)
-    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
-    return PolyMesh.from_polygons(
-        v, recover_faces(v, e, p, params.topo.max_face_sides, params.topo)
-    )
-
-
-def connect_edges(
-    vertices: np.ndarray,
-    tflow: TFlow,
-    stats: LatentStats,
-    tvae: TVAE,
-    params: Params,
-    steps: int | None = None,
-    seed: int | None = None,
-    structure: np.ndarray | None = None,
-    key: str = "connect",
-    hold: tuple[np.ndarray, np.ndarray] | None = None,
-) -> PairScores:
-    """The decoded edges of `connect_loaded`, before face recovery; ``hold`` (editing) keeps
-    the latents of a known part (`lato2.tflow.sample.sample_latent`)."""
-    cfg = tflow.config
-    v = np.asarray(vertices, np.float32)
-    occ = None
-    if cfg.cg:
-        occ = structure_of(v, cfg.cg_res) if structure is None else np.asarray(structure)
-    with torch_threads(params.tflow.num_threads):
-        return predict_edges(
-            tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
-            params.seed if seed is None else seed, key, hold,
-        )  # fmt: skip
-
-
-def connect_file(
-    vertices_path: str | Path,
-    out: str | Path,
-    tflow_dir: str | Path,
-    tvae_dir: str | Path,
-    params: Params,
-    steps: int | None = None,
-    seed: int | None = None,
-) -> tuple[int, int]:
-    """`lato2 connect`: read a vertex set (PLY, OBJ, XYZ, NPY), normalise it into the model's
-    frame, `connect` it, and write the mesh (OBJ with polygons, PLY or GLB) back in the input's
-    frame. Returns (vertices, faces). Nothing is written on an error."""
-    out = Path(out)
-    if out.suffix.lower() not in MESH_FORMATS:
-        raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
-    pts, _ = load_points(vertices_path)
-    if len(pts) < 3:
-        raise ValueError(f"{vertices_path}: {len(pts)} vertices; a mesh needs at least 3")
-    centre, scale = bbox_transform(pts, str(vertices_path))
-    mesh = connect((pts - centre) / scale, tflow_dir, tvae_dir, params, steps, seed)
-    save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
-    return len(pts), mesh.num_faces

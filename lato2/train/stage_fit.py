@@ -6,6 +6,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import torch
 import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset
@@ -27,7 +28,9 @@ def fit_stage(
     finished one (DVC reran the stage because code or data changed) starts over instead of
     failing or passing old weights off as new; ``eval_fn`` runs only with
     ``cfg.eval_every``. Returns None on DDP ranks other than 0: rank 0 alone calibrates,
-    evaluates and writes the stage's files."""
+    evaluates and writes the stage's files, and since the other ranks then exit, it takes
+    their cores: its torch thread count is multiplied by the world size (the stage's
+    `torch_threads` block restores it on exit)."""
     result = fit(
         model,
         dataset,
@@ -39,6 +42,8 @@ def fit_stage(
         restart_on_mismatch=True,
         restart_finished=True,
     )
-    if dist.is_initialized() and dist.get_rank() != 0:
-        return None
+    if dist.is_initialized():
+        if dist.get_rank() != 0:
+            return None
+        torch.set_num_threads(torch.get_num_threads() * dist.get_world_size())
     return result

@@ -1,0 +1,135 @@
+"""`lato2 connect`: a mesh for a bare vertex set, and the calls that generation and editing
+share (`connect_loaded`, `connect_edges`, `predict_edges`, `load_tflow`).
+
+Kept apart from the training stage so that it imports only what inference needs (no zarr,
+matplotlib, pymeshlab or the trainer): the command is then mostly its own work.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from lato2.mesh.normalize import bbox_transform
+from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
+from lato2.mesh.polymesh import PolyMesh
+from lato2.nn.io import load_checked
+from lato2.tflow.model import TFlow
+from lato2.tflow.sample import LatentStats, sample_latent, structure_of
+from lato2.topology.faces import recover_faces
+from lato2.tvae.model import TVAE
+from lato2.tvae.pairs import PairScores
+
+if TYPE_CHECKING:
+    from lato2.config import Params
+
+
+def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
+    return load_checked(directory, TFlow), LatentStats.load(directory)
+
+
+def predict_edges(
+    tflow: TFlow,
+    tvae: TVAE,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    occupancy: np.ndarray | None,
+    steps: int,
+    rescale: float,
+    seed: int,
+    key: str,
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
+) -> PairScores:
+    """Edges for a bare vertex set: T-Flow latent (``hold``: the latents of a known part,
+    see `sample_latent`), then the T-VAE decoder."""
+    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
+    return tvae.decode_edges(vertices, z)
+
+
+def connect(
+    vertices: np.ndarray,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> PolyMesh:
+    """A polygon mesh for a bare vertex set ``[N,3]`` already in [-0.5, 0.5]: the T-Flow
+    samples a latent (c_g from the vertices' own coarse cells), the T-VAE decoder gives edges,
+    face recovery gives polygons."""
+    tflow, stats = load_tflow(tflow_dir)
+    tvae = load_checked(tvae_dir, TVAE)
+    return connect_loaded(vertices, tflow, stats, tvae, params, steps, seed)
+
+
+def connect_loaded(
+    vertices: np.ndarray,
+    tflow: TFlow,
+    stats: LatentStats,
+    tvae: TVAE,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+    structure: np.ndarray | None = None,
+    key: str = "connect",
+) -> PolyMesh:
+    """`connect` with loaded models; ``structure`` (cells at ``cg_res``) is c_g's S, by
+    default the vertices' own cells (generation passes the condition's S)."""
+    v = np.asarray(vertices, np.float64)
+    pred = connect_edges(vertices, tflow, stats, tvae, params, steps, seed, structure, key)
+    e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
+    return PolyMesh.from_polygons(
+        v, recover_faces(v, e, p, params.topo.max_face_sides, params.topo)
+    )
+
+
+def connect_edges(
+    vertices: np.ndarray,
+    tflow: TFlow,
+    stats: LatentStats,
+    tvae: TVAE,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+    structure: np.ndarray | None = None,
+    key: str = "connect",
+    hold: tuple[np.ndarray, np.ndarray] | None = None,
+) -> PairScores:
+    """The decoded edges of `connect_loaded`, before face recovery; ``hold`` (editing) keeps
+    the latents of a known part (`lato2.tflow.sample.sample_latent`). It runs on the
+    caller's torch threads (the `lato2 connect` command: torch's default, every core)."""
+    cfg = tflow.config
+    v = np.asarray(vertices, np.float32)
+    occ = None
+    if cfg.cg:
+        occ = structure_of(v, cfg.cg_res) if structure is None else np.asarray(structure)
+    return predict_edges(
+        tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
+        params.seed if seed is None else seed, key, hold,
+    )  # fmt: skip
+
+
+def connect_file(
+    vertices_path: str | Path,
+    out: str | Path,
+    tflow_dir: str | Path,
+    tvae_dir: str | Path,
+    params: Params,
+    steps: int | None = None,
+    seed: int | None = None,
+) -> tuple[int, int]:
+    """`lato2 connect`: read a vertex set (PLY, OBJ, XYZ, NPY), normalise it into the model's
+    frame, `connect` it, and write the mesh (OBJ with polygons, PLY or GLB) back in the input's
+    frame. Returns (vertices, faces). Nothing is written on an error."""
+    out = Path(out)
+    if out.suffix.lower() not in MESH_FORMATS:
+        raise ValueError(f"{out}: output must be one of {', '.join(MESH_FORMATS)}")
+    pts, _ = load_points(vertices_path)
+    if len(pts) < 3:
+        raise ValueError(f"{vertices_path}: {len(pts)} vertices; a mesh needs at least 3")
+    centre, scale = bbox_transform(pts, str(vertices_path))
+    mesh = connect((pts - centre) / scale, tflow_dir, tvae_dir, params, steps, seed)
+    save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
+    return len(pts), mesh.num_faces
