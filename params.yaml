@@ -320,3 +320,10 @@ generate:
   count_scales: [0.5, 1.0, 2.0]
   poisson_depth: 8
   num_threads: 0  # torch default: every core (one process; inference only)
+# Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
+# the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
+edit:
+  radius_scale: 2.0
+  rings: 1
+  close_holes: true
+  max_hole_edges: 256

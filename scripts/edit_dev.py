@@ -62,7 +62,9 @@ def half(mesh: PolyMesh, left: bool) -> PolyMesh:
     return PolyMesh.from_polygons(mesh.vertices[used], [remap[p] for p in polys])
 
 
-def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params, radius: float, rings: int) -> dict:
+def stitch_row(
+    a: PolyMesh, b: PolyMesh, models: Models, params, radius: float | None, rings: int | None
+) -> dict:
     edit = stitch([a, b], models, params, align="none", radius_scale=radius, rings=rings)
     cut_a, cut_b = boundary_edges(a), boundary_edges(b)
     near = edit.junction.copy()  # the seam: junction vertices and the cut's boundary vertices
@@ -78,6 +80,7 @@ def stitch_row(a: PolyMesh, b: PolyMesh, models: Models, params, radius: float, 
         "seam_boundary_edges": len(seam),
         "cut_boundary_edges": cut,
         "new_faces": int(edit.new.sum()),
+        "filled_faces": int(edit.filled.sum()),
         "self_intersecting": self_intersecting_faces(edit.mesh),
         "self_intersecting_halves": self_intersecting_faces(naive_union),
     }
@@ -90,12 +93,17 @@ def main() -> None:
     ap.add_argument("--tvae", type=Path, default=ROOT / "build/tvae")
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     ap.add_argument("--max-vertices", type=int, default=1100)
-    ap.add_argument("--radius", type=float, default=2.0, help="junction radius / median edge")
-    ap.add_argument("--rings", type=int, default=1, help="junction growth in edge rings")
+    ap.add_argument("--radius", type=float, default=None, help="junction radius / median edge")
+    ap.add_argument("--rings", type=int, default=None, help="junction growth in edge rings")
+    ap.add_argument("--no-close", action="store_true", help="edit.close_holes off")
     ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     params = load_params(args.params)
+    if args.no_close:
+        params = params.model_copy(
+            update={"edit": params.edit.model_copy(update={"close_holes": False})}
+        )
     models = Models.load(args.tflow, args.tvae)
     meshes = dev_meshes(args.meshes, args.max_vertices)
     names = list(meshes)
@@ -115,7 +123,9 @@ def main() -> None:
         sel = select_vertices(f"box:{q},-1,-1,1,1,1", m.vertices)
         edit = transform_part(m, sel, models, params, rotate=(2, 30.0))
         rep = transform_report(m, edit, naive(m, sel, rotate=(2, 30.0)), transition_faces(m, sel))
-        rows["transform"].append({"mesh": name, "faces": m.num_faces, **rep})
+        rows["transform"].append(
+            {"mesh": name, "faces": m.num_faces, "filled_faces": int(edit.filled.sum()), **rep}
+        )
         print(json.dumps(rows["transform"][-1]), flush=True)
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)

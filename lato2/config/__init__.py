@@ -10,6 +10,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from lato2.config.base import Section
 from lato2.config.data import DataConfig
+from lato2.config.edit import EditConfig
 from lato2.config.executor import ExecutorConfig
 from lato2.config.generate import GenerateConfig
 from lato2.config.grid import GridConfig
@@ -46,6 +47,7 @@ class Params(Section):
     tflow: TFlowConfig = TFlowConfig()
     vflow: VFlowConfig = VFlowConfig()
     generate: GenerateConfig = GenerateConfig()
+    edit: EditConfig = EditConfig()
     executor: ExecutorConfig = ExecutorConfig()
 
     @model_validator(mode="after")

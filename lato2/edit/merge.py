@@ -4,7 +4,13 @@ The kept faces are copied verbatim; the T-Flow samples the junction vertices' la
 every other vertex's latent held at that of its kept connectivity; the decoded edges that
 touch the junction, together with the kept edges, go through `recover_faces`, and of its
 polygons only those with a junction corner that leave every edge in at most two faces
-(counting the kept ones first) are added, marked new.
+(counting the kept ones first) are added, marked new. With ``edit.close_holes`` the loops
+that are still open around the junction are then closed (`lato2.topology.close`; across
+inputs with ``parts``), and those faces are marked ``filled`` as well as new: the T-Flow's
+faces alone are too sparse at CPU scale to close a seam. A loop's fill is taken only when it
+adds no self-intersecting face (pymeshlab's test, `quality.self_intersecting_faces`): a
+minimum-area fill of a long twisted loop can cut through the surface, and a hole is the
+lesser defect.
 """
 
 from __future__ import annotations
@@ -15,12 +21,14 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
+from lato2.edit.quality import self_intersecting_faces
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
+from lato2.topology.close import close_holes
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 
@@ -42,6 +50,7 @@ class Edit:
     mesh: PolyMesh
     new: np.ndarray  # [F] bool: the regenerated faces (after the kept ones)
     junction: np.ndarray  # [V] bool: the vertices whose latents were sampled
+    filled: np.ndarray  # [F] bool: the new faces of the hole closing (after the T-Flow's)
 
 
 def _edge_keys(polys: list[np.ndarray], n: int) -> np.ndarray:
@@ -78,6 +87,20 @@ def add_faces(
     return out
 
 
+def clean_fills(
+    vertices: np.ndarray, polygons: list[np.ndarray], loops: list[list[np.ndarray]]
+) -> list[np.ndarray]:
+    """The loops' fills (largest first) that leave the self-intersecting face count as it
+    was."""
+    out: list[np.ndarray] = []
+    base = self_intersecting_faces(PolyMesh.from_polygons(vertices, polygons))
+    for tris in sorted(loops, key=len, reverse=True):
+        mesh = PolyMesh.from_polygons(vertices, [*polygons, *out, *tris])
+        if self_intersecting_faces(mesh) <= base:
+            out += tris
+    return out
+
+
 def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
@@ -88,9 +111,11 @@ def regenerate(
     seed: int | None = None,
     key: str = "edit",
     bridge: np.ndarray | None = None,
+    parts: np.ndarray | None = None,
 ) -> Edit:
     """The mesh of ``vertices`` (any frame: normalised here for the flow) with the ``kept``
-    polygons and new faces over the ``junction`` vertices (module docstring)."""
+    polygons and new faces over the ``junction`` vertices (module docstring); ``parts``: the
+    input of each vertex (stitching), so that hole closing bridges the inputs."""
     v = np.asarray(vertices, np.float64)
     n, junction = len(v), np.asarray(junction, bool)
     kept_mesh = PolyMesh.from_polygons(v, kept)
@@ -108,6 +133,11 @@ def regenerate(
     edges, first = np.unique(edges, axis=0, return_index=True)
     cand = recover_faces(x, edges, probs[first], params.topo.max_face_sides, params.topo)
     new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
-    mesh = PolyMesh.from_polygons(v, [*kept, *new])
-    mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new), bool)]
-    return Edit(mesh, mark, junction)
+    fill: list[np.ndarray] = []
+    if params.edit.close_holes:
+        loops = close_holes(v, [*kept, *new], junction, parts, params.edit.max_hole_edges)
+        fill = clean_fills(v, [*kept, *new], loops)
+    mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
+    mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
+    filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]
+    return Edit(mesh, mark, junction, filled)

@@ -55,6 +55,7 @@ def _write(out: Path, edit: Edit) -> dict[str, Any]:
         "vertices": edit.mesh.num_vertices,
         "faces": edit.mesh.num_faces,
         "new_faces": int(edit.new.sum()),
+        "filled_faces": int(edit.filled.sum()),
         "junction_vertices": int(edit.junction.sum()),
     }
 

@@ -40,12 +40,16 @@ def stitch(
     keep_internal: bool = False,
     steps: int | None = None,
     seed: int | None = None,
-    radius_scale: float = 2.0,
-    rings: int = 1,
+    radius_scale: float | None = None,
+    rings: int | None = None,
 ) -> Edit:
-    """Stitch ``meshes`` (`region.stitch_junction` decides the junction). By default the
-    faces touching the junction are regenerated; ``keep_internal`` keeps every input face
-    and adds only the new faces that bridge two inputs."""
+    """Stitch ``meshes`` (`region.stitch_junction` decides the junction; ``radius_scale``
+    and ``rings`` default to ``params.edit``'s). By default the faces touching the junction
+    are regenerated; ``keep_internal`` keeps every input face and adds only the new faces
+    that bridge two inputs."""
+    cfg = params.edit
+    radius_scale = cfg.radius_scale if radius_scale is None else radius_scale
+    rings = cfg.rings if rings is None else rings
     if len(meshes) < 2:
         raise ValueError("stitch needs at least two meshes")
     union, part = concat(align_meshes(meshes, align))
@@ -53,4 +57,6 @@ def stitch(
     drop = np.zeros(union.num_faces, bool) if keep_internal else face_vertex_any(union, junction)
     kept = polygons_of(union, ~drop)
     bridge = part if keep_internal else None
-    return regenerate(union.vertices, kept, junction, models, params, steps, seed, "stitch", bridge)
+    return regenerate(
+        union.vertices, kept, junction, models, params, steps, seed, "stitch", bridge, part
+    )

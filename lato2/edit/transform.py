@@ -57,8 +57,10 @@ def transform_part(
     that changes no vertex returns the input unchanged (no flow run)."""
     v = moved_vertices(mesh.vertices, selected, rotate, translate)
     if np.array_equal(v, mesh.vertices):
-        return Edit(mesh, np.zeros(mesh.num_faces, bool), np.zeros(mesh.num_vertices, bool))
+        none = np.zeros(mesh.num_faces, bool)
+        return Edit(mesh, none, np.zeros(mesh.num_vertices, bool), none)
     cross = transition_faces(mesh, selected)
     junction = face_corners(mesh, cross)
     kept = polygons_of(mesh, ~cross)
-    return regenerate(v, kept, junction, models, params, steps, seed, "transform-part")
+    moved = np.asarray(selected, bool).astype(np.int64)  # hole closing zips moved to fixed
+    return regenerate(v, kept, junction, models, params, steps, seed, "transform-part", None, moved)

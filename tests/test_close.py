@@ -1,0 +1,123 @@
+"""Hole closing after an edit (`lato2.topology.close`)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from lato2.topology.close import boundary_loops, close_holes, fill_loop
+
+
+def _tube(rings: int, n: int = 12, skip: tuple[int, ...] = ()) -> tuple[np.ndarray, list]:
+    """A cylinder of ``rings`` rings of ``n`` vertices; quads between rings r and r+1 unless
+    r is in ``skip`` (a gap)."""
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    v = np.concatenate([np.c_[np.cos(th), np.sin(th), np.full(n, z)] for z in range(rings)])
+    faces = []
+    for r in range(rings - 1):
+        if r in skip:
+            continue
+        for i in range(n):
+            a, b = r * n + i, r * n + (i + 1) % n
+            faces.append(np.array([a, b, b + n, a + n]))
+    return v, faces
+
+
+def _edge_uses(faces: list) -> Counter:
+    c: Counter = Counter()
+    for f in faces:
+        for a, b in zip(f, np.roll(f, -1), strict=True):
+            c[(min(a, b), max(a, b))] += 1
+    return c
+
+
+def test_boundary_loops_of_a_tube_are_its_two_rims() -> None:
+    v, faces = _tube(3)
+    loops = boundary_loops(faces)
+    assert sorted(len(lp) for lp in loops) == [12, 12]
+    assert {frozenset(lp.tolist()) for lp in loops} == {
+        frozenset(range(12)),
+        frozenset(range(24, 36)),
+    }
+
+
+def test_fill_loop_square_winds_against_the_loop() -> None:
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    loop = np.array([0, 1, 2, 3])  # counter-clockwise seen from +z
+    tris = fill_loop(v, loop)
+    assert len(tris) == 2
+    for t in tris:
+        n = np.cross(v[t[1]] - v[t[0]], v[t[2]] - v[t[0]])
+        assert n[2] < 0  # the fill faces the other way, as a face sharing the loop's edges would
+    area = sum(0.5 * np.linalg.norm(np.cross(v[t[1]] - v[t[0]], v[t[2]] - v[t[0]])) for t in tris)
+    assert np.isclose(area, 1.0)
+
+
+def test_close_holes_bridges_two_parts_into_a_band() -> None:
+    v, faces = _tube(4, skip=(1,))  # rings 0-1 and 2-3, nothing between rings 1 and 2
+    parts = np.repeat([0, 0, 1, 1], 12)
+    region = np.zeros(len(v), bool)
+    region[12:36] = True
+    new = close_holes(v, faces, region, parts)
+    new = [t for tris in new for t in tris]
+    out = faces + new
+    uses = _edge_uses(out)
+    assert max(uses.values()) == 2  # manifold: no edge in a third face
+    rims = sorted(len(lp) for lp in boundary_loops(out))
+    assert rims == [12, 12]  # only the tube's two outer rims stay open
+    # every new face spans the gap: one corner on ring 1, one on ring 2
+    for t in new:
+        assert parts[t].min() == 0 and parts[t].max() == 1
+
+
+def test_close_holes_leaves_loops_away_from_the_region_and_long_loops() -> None:
+    v, faces = _tube(3)
+    region = np.zeros(len(v), bool)
+    assert close_holes(v, faces, region) == []  # no loop touches the region
+    region[:12] = True
+    (rim,) = close_holes(v, faces, region)
+    assert len(rim) == 10  # the first rim: a 12-gon, 10 triangles
+    assert close_holes(v, faces, region, max_loop=11) == []
+
+
+def test_close_holes_fills_a_missing_face() -> None:
+    v, faces = _tube(4)
+    missing = faces.pop(12 + 5)  # a quad of the middle band, away from the rims
+    region = np.zeros(len(v), bool)
+    region[missing] = True
+    (new,) = close_holes(v, faces, region)
+    assert len(new) == 2
+    assert set(np.concatenate(new).tolist()) == set(missing.tolist())
+    assert max(_edge_uses(faces + new).values()) == 2
+
+
+def _frame_with_hole(pierce_at: float) -> tuple[np.ndarray, list, np.ndarray]:
+    """A 3x3 grid of quads without its centre, and a triangle through the plane at x, y =
+    ``pierce_at`` (inside the hole at 1.5)."""
+    g = np.array([[x, y, 0.0] for y in range(4) for x in range(4)])
+    faces = [
+        np.array([4 * y + x, 4 * y + x + 1, 4 * y + x + 5, 4 * y + x + 4])
+        for y in range(3)
+        for x in range(3)
+        if (x, y) != (1, 1)
+    ]
+    c = pierce_at
+    spike = np.array([[c, c, -1.0], [c + 0.1, c, 1.0], [c, c + 0.1, 1.0]])
+    v = np.concatenate([g, spike])
+    faces.append(np.array([16, 17, 18]))
+    region = np.zeros(len(v), bool)
+    region[[5, 6, 9, 10]] = True
+    return v, faces, region
+
+
+def test_a_fill_that_would_cut_through_a_face_is_refused() -> None:
+    from lato2.edit.merge import clean_fills
+
+    v, faces, region = _frame_with_hole(1.5)  # the spike goes through the hole
+    loops = close_holes(v, faces, region)
+    assert [len(t) for t in loops] == [2]
+    assert clean_fills(v, faces, loops) == []
+    v, faces, region = _frame_with_hole(10.0)  # the spike is far away
+    loops = close_holes(v, faces, region)
+    assert len(clean_fills(v, faces, loops)) == 2
