@@ -90,6 +90,7 @@ stages:
       - lato2/vvae
       - pipeline/common.py
       - pipeline/ddp.py
+      - pipeline/vae.py
       - pipeline/vvae.py
     params:
       - seed
@@ -128,6 +129,7 @@ stages:
       - lato2/utils
       - pipeline/common.py
       - pipeline/ddp.py
+      - pipeline/vae.py
       - pipeline/tvae.py
     params:
       - seed

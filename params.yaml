@@ -177,7 +177,7 @@ tvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 2400
+    max_steps: 2000  # 2400 until session 9: the DAG budget (docs/experiments.md, Session 9)
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

@@ -7,16 +7,8 @@ from typing import Annotated
 
 import typer
 
-from pipeline.common import (
-    STAGE_ERRORS,
-    CheckpointOpt,
-    ParamsOpt,
-    SplitOpt,
-    StoreOpt,
-    params_or_exit,
-    run_stage,
-)
-from pipeline.ddp import relaunch_ddp
+from pipeline.common import CheckpointOpt, ParamsOpt, SplitOpt, StoreOpt
+from pipeline.vae import MetricsOut, OutDirOpt, evaluate_metrics, train_stage
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -26,28 +18,31 @@ def _echo(stage: str, metrics: dict, out: Path) -> None:
     )
 
 
+def _train(*args: object) -> dict:
+    from lato2.tvae.stage import train_tvae
+
+    return train_tvae(*args)  # type: ignore[arg-type]
+
+
+def _eval(*args: object) -> dict:
+    from lato2.tvae.stage import eval_tvae
+
+    return eval_tvae(*args)  # type: ignore[arg-type]
+
+
 def train(
     store: StoreOpt = Path("build/samples"),
-    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/tvae"),
+    out: OutDirOpt = Path("build/tvae"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
     """Train the T-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
-    p = params_or_exit(params)
-    relaunch_ddp(
-        p.tvae.train,
-        ["train-tvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
-    )
-    from lato2.tvae.stage import train_tvae  # lazy: the CLI starts fast
-
-    metrics = run_stage("train-tvae", lambda: train_tvae(store, out, p))
-    if metrics:
-        _echo("train-tvae", metrics, out)
+    train_stage("tvae", _echo, _train, store, out, params)
 
 
 def evaluate(
     checkpoint: CheckpointOpt,
     store: StoreOpt,
-    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    out: MetricsOut,
     split: SplitOpt = None,
     params: ParamsOpt = Path("params.yaml"),
     latent_noise: Annotated[
@@ -59,15 +54,7 @@ def evaluate(
 
     The model's own config sets the decoding (threshold, pair mode); PARAMS gives face
     recovery (topo), metrics.num_points and the seed of the surface samples."""
-    p = params_or_exit(params)
-    from lato2.nn.io import ModelIOError
-    from lato2.tvae.stage import eval_tvae
-
-    errors = (*STAGE_ERRORS, ModelIOError)
-    metrics = run_stage(
-        "eval-tvae", lambda: eval_tvae(checkpoint, store, out, p, split, latent_noise), errors
-    )
-    _echo("eval-tvae", metrics, out)
+    evaluate_metrics("tvae", _echo, _eval, checkpoint, store, out, params, split, latent_noise)
 
 
 def register(app: typer.Typer) -> None:

@@ -3,20 +3,11 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
 
 import typer
 
-from pipeline.common import (
-    STAGE_ERRORS,
-    CheckpointOpt,
-    ParamsOpt,
-    SplitOpt,
-    StoreOpt,
-    params_or_exit,
-    run_stage,
-)
-from pipeline.ddp import relaunch_ddp
+from pipeline.common import CheckpointOpt, ParamsOpt, SplitOpt, StoreOpt
+from pipeline.vae import MetricsOut, OutDirOpt, evaluate_metrics, train_stage
 
 
 def _echo(stage: str, metrics: dict, out: Path) -> None:
@@ -26,39 +17,36 @@ def _echo(stage: str, metrics: dict, out: Path) -> None:
     )
 
 
+def _train(*args: object) -> dict:
+    from lato2.vvae.stage import train_vvae
+
+    return train_vvae(*args)  # type: ignore[arg-type]
+
+
+def _eval(*args: object) -> dict:
+    from lato2.vvae.stage import eval_vvae
+
+    return eval_vvae(*args)  # type: ignore[arg-type]
+
+
 def train(
     store: StoreOpt = Path("build/samples"),
-    out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/vvae"),
+    out: OutDirOpt = Path("build/vvae"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
     """Train the V-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
-    p = params_or_exit(params)
-    relaunch_ddp(
-        p.vvae.train,
-        ["train-vvae", *["--store", str(store), "--out", str(out), "--params", str(params)]],
-    )
-    from lato2.vvae.stage import train_vvae  # lazy: the CLI starts fast
-
-    metrics = run_stage("train-vvae", lambda: train_vvae(store, out, p))
-    if metrics:
-        _echo("train-vvae", metrics, out)
+    train_stage("vvae", _echo, _train, store, out, params)
 
 
 def evaluate(
     checkpoint: CheckpointOpt,
     store: StoreOpt,
-    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    out: MetricsOut,
     split: SplitOpt = None,
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
     """Encode and decode every mesh of STORE (or of one split); mean vertex scores to OUT."""
-    p = params_or_exit(params)
-    from lato2.nn.io import ModelIOError
-    from lato2.vvae.stage import eval_vvae
-
-    errors = (*STAGE_ERRORS, ModelIOError)
-    metrics = run_stage("eval-vvae", lambda: eval_vvae(checkpoint, store, out, p, split), errors)
-    _echo("eval-vvae", metrics, out)
+    evaluate_metrics("vvae", _echo, _eval, checkpoint, store, out, params, split)
 
 
 def register(app: typer.Typer) -> None:

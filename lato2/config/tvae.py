@@ -14,7 +14,7 @@ from lato2.config.train import TrainConfig
 _TVAE_TRAIN = TrainConfig(
     lr=2e-3,
     batch_size=2,
-    max_steps=2400,
+    max_steps=2000,
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
