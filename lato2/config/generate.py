@@ -18,7 +18,7 @@ class GenerateConfig(Section):
     # vertex-count control: N = s x the true count for each s (1 is the generate stage's run)
     count_scales: tuple[float, ...] = (0.5, 1.0, 2.0)
     poisson_depth: int = Field(8, ge=4, le=12)  # Screened Poisson octree depth (the anchor)
-    num_threads: int = Field(1, ge=0)  # torch CPU threads; 0 = torch default
+    num_threads: int = Field(0, ge=0)  # torch CPU threads; 0 = torch default (every core)
 
     @model_validator(mode="after")
     def _scales(self) -> GenerateConfig:
