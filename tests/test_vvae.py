@@ -137,6 +137,30 @@ def test_inference_keeps_at_least_one_child_per_parent(store: Path) -> None:
         assert len(cells) >= 1 and np.abs(pos).max() <= 0.5
 
 
+def test_count_control_decodes_exactly_n_per_sample(store: Path) -> None:
+    b = _batch(store)
+    m = _model(prune_threshold=0.999).eval()  # the thresholds alone keep ~1 per parent
+    kw, _ = model_inputs(b, FINE)
+    with torch.no_grad():
+        z = m.encode(**kw).mu
+        free = m.decode(z)
+        counts = {n: [len(c) for c, _ in decoded_vertices(m.decode(z, num_vertices=n), FINE)]
+                  for n in (5, 40, 120)}  # fmt: skip
+        again = decoded_vertices(m.decode(z, num_vertices=40), FINE)
+    assert counts == {5: [5, 5], 40: [40, 40], 120: [120, 120]}  # each sample, whatever its size
+    for (c0, _), (c1, _) in zip(decoded_vertices(m.decode(z, num_vertices=40), FINE), again,
+                                strict=True):  # fmt: skip
+        assert np.array_equal(c0, c1)  # deterministic
+    # the kept voxels are the final level's most probable candidates of each sample
+    last = m.decode(z, num_vertices=40).levels[-1]
+    for bi in range(2):
+        rows = last.coords[:, 0] == bi
+        lg, kp = last.logits[rows], last.keep[rows]
+        assert float(lg[kp].min()) >= float(lg[~kp].max())
+    # without a count the thresholds decide, as before
+    assert [len(c) for c, _ in decoded_vertices(free, FINE)] != counts[120]
+
+
 def test_fresh_decoder_starts_from_the_prune_prior(store: Path) -> None:
     kw, t = model_inputs(_batch(store), FINE)
     for prior in (0.01, 0.5):

@@ -242,14 +242,21 @@ class VVAE(nn.Module):
         return SparseTensor(coords, feats, self.latent_res, x.batch_size)
 
     # ------------------------------------------------------------------ decoder
-    def decode(self, z: SparseTensor, targets: VertexTargets | None = None) -> Decoded:
-        """Vertex voxels of latent ``z``; with ``targets``, teacher forcing."""
+    def decode(
+        self,
+        z: SparseTensor,
+        targets: VertexTargets | None = None,
+        num_vertices: int | None = None,
+    ) -> Decoded:
+        """Vertex voxels of latent ``z``; with ``targets``, teacher forcing. ``num_vertices``:
+        count control at decoding (`_count_keep`), each sample's ``num_vertices`` most
+        probable fine voxels instead of the thresholds' choice."""
         tokens = self.from_latent(z.feats)
         h = self.decoder(self.dec_pos(z.replace(tokens)))
         ctx = h.replace(self.dec_norm(h.feats))
         skip = ctx if self.skip_norm is None else z.replace(self.skip_norm(tokens))
         logits = self.latent_head(ctx).squeeze(1)
-        levels = [self._level(ctx, logits, targets, 0)]
+        levels = [self._level(ctx, logits, targets, 0, num_vertices)]
         keep = levels[-1].keep
         x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
         ancestor = torch.nonzero(keep).flatten()  # its latent token row (in ctx and skip)
@@ -257,7 +264,7 @@ class VVAE(nn.Module):
             x, logits, ancestor = up(x, skip, ancestor)
             if self.sketch_scale is not None:
                 logits = logits + self._sketch_logits(k, x.coords, z.feats, ancestor)
-            levels.append(self._level(x, logits, targets, len(levels)))
+            levels.append(self._level(x, logits, targets, len(levels), num_vertices))
             keep = levels[-1].keep
             x, ancestor = up.cross(x.prune(keep), ctx), ancestor[keep]
         if self.offset_head is None:
@@ -280,7 +287,12 @@ class VVAE(nn.Module):
         return self.sketch_scale[k] * read.sum(1)
 
     def _level(
-        self, x: SparseTensor, logits: Tensor, targets: VertexTargets | None, index: int
+        self,
+        x: SparseTensor,
+        logits: Tensor,
+        targets: VertexTargets | None,
+        index: int,
+        count: int | None = None,
     ) -> Level:
         labels = targets.labels(x.coords, x.res) if targets is not None else None
         if labels is not None:
@@ -288,6 +300,8 @@ class VVAE(nn.Module):
         else:
             keep = torch.sigmoid(logits) >= self.config.threshold(index)
             keep = _force_best(keep, logits, x, per_parent=index > 0)
+            if count is not None:
+                keep = _count_keep(keep, logits, x, count, index == len(self.ups))
         return Level(x.res, x.coords, logits, labels, keep)
 
     def with_thresholds(self, thresholds: tuple[float, ...]) -> VVAE:
@@ -328,6 +342,20 @@ def _force_best(keep: Tensor, logits: Tensor, x: SparseTensor, per_parent: bool)
         lo, hi = layout[b], layout[b + 1]
         if hi > lo and not bool(keep[lo:hi].any()):
             keep[lo + int(logits[lo:hi].argmax())] = True
+    return keep
+
+
+def _count_keep(keep: Tensor, logits: Tensor, x: SparseTensor, count: int, final: bool) -> Tensor:
+    """Vertex-count control at decoding: per sample, the final level keeps exactly its
+    ``count`` most probable voxels (all, if it has fewer), and every earlier level keeps at
+    least its ``count`` most probable besides the thresholds' choice, so that the final one
+    has candidates enough. The V-Flow's count embedding alone does not set the count at CPU
+    scale (docs/experiments.md, Session 9); which voxels survive is still the model's."""
+    keep = torch.zeros_like(keep) if final else keep.clone()
+    for b in range(x.batch_size):
+        rows = torch.nonzero(x.coords[:, 0] == b).flatten()
+        k = min(int(count), rows.numel())
+        keep[rows[torch.topk(logits[rows], k).indices]] = True
     return keep
 
 
