@@ -261,6 +261,7 @@ stages:
       - seed
       - vflow
       - latents.dilation
+      - generate.count_control
       - data
     outs:
       - build/vflow/model.json

@@ -319,6 +319,7 @@ generate:
   gallery_meshes: 8
   count_scales: [0.5, 1.0, 2.0]
   poisson_depth: 8
+  count_control: decode  # or flow: c_vn alone, the paper (docs/experiments.md, Session 9)
   num_threads: 0  # torch default: every core (one process; inference only)
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)

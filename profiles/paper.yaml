@@ -90,3 +90,7 @@ vflow:
   cond_width: 256
   train:
     lr: 1.0e-4
+# Vertex count through the V-Flow's count embedding c_vn alone, as in the paper (the CPU
+# default also ranks the V-VAE's voxels, `generate.count_control: decode`).
+generate:
+  count_control: flow

@@ -71,9 +71,10 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     assert "generate: structure S:" in r.output and "V-Flow + V-VAE" in r.output
     out = trimesh.load(tmp_path / "out.ply", process=False)
-    assert len(out.vertices) >= 3
+    assert len(out.vertices) == 60  # generate.count_control: decode gives the count asked for
     lo, hi = fox.vertices.min(0), fox.vertices.max(0)
-    assert (out.vertices >= lo - 0.5).all() and (out.vertices <= hi + 0.5).all()
+    slack = (hi - lo).max() / p.grid.latent_res  # S's cells reach a cell past the points
+    assert (out.vertices >= lo - slack).all() and (out.vertices <= hi + slack).all()
     # a point-cloud condition (NPY) and OBJ output
     np.save(tmp_path / "pts.npy", fox.vertices)
     r = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "pts.npy"),

@@ -18,6 +18,10 @@ class GenerateConfig(Section):
     # vertex-count control: N = s x the true count for each s (1 is the generate stage's run)
     count_scales: tuple[float, ...] = (0.5, 1.0, 2.0)
     poisson_depth: int = Field(8, ge=4, le=12)  # Screened Poisson octree depth (the anchor)
+    # vertex-count control: "decode", the V-VAE keeps the N most probable fine voxels of the
+    # V-Flow's latent (VVAE.decode); "flow", only the V-Flow's count embedding c_vn (the
+    # paper), which at CPU scale does not set the count (docs/experiments.md, Session 9)
+    count_control: Literal["decode", "flow"] = "decode"
     num_threads: int = Field(0, ge=0)  # torch CPU threads; 0 = torch default (every core)
 
     @model_validator(mode="after")

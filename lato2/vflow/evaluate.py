@@ -34,6 +34,7 @@ class Sampler:
     rescale: float
     seed: int
     dilation: int = 0
+    count_decode: bool = False  # the V-VAE keeps the N most probable voxels (`VVAE.decode`)
 
 
 @torch.no_grad()
@@ -58,7 +59,8 @@ def generate_vertices(
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
     )  # fmt: skip
     vvae.eval()
-    fine, pos = decoded_vertices(vvae.decode(z), vvae.fine_res)[0]
+    count = num_vertices if sampler.count_decode else None
+    fine, pos = decoded_vertices(vvae.decode(z, num_vertices=count), vvae.fine_res)[0]
     return cells, fine, pos
 
 

@@ -56,6 +56,7 @@ def sampler_of(params: Params, steps: int | None = None, cfg: float | None = Non
         v.rescale,
         params.seed if seed is None else seed,
         params.latents.dilation,
+        params.generate.count_control == "decode",
     )
 
 
