@@ -143,8 +143,12 @@ def close_holes(
     if parts is not None:
         parts = np.asarray(parts)
         loops = _bridge_parts(v, loops, parts)
-    fills = [fill_loop(v, lp, None if parts is None else parts[lp]) for lp in loops]
-    return [f for f, lp in zip(fills, loops, strict=True) if f and len(lp) <= max_loop]
+    fills = [
+        fill_loop(v, lp, None if parts is None else parts[lp])
+        for lp in loops
+        if len(lp) <= max_loop
+    ]
+    return [f for f in fills if f]
 
 
 def _bridge_parts(v: np.ndarray, loops: list[np.ndarray], parts: np.ndarray) -> list[np.ndarray]:
