@@ -2,9 +2,12 @@
 
 Per size: seconds for T-Flow sampling (all Euler steps), T-VAE edge decoding and face
 recovery, against pymeshlab ball pivoting (normals estimated from the vertices) on the same
-vertices. One sampler step's FLOPs are counted with `torch.utils.flop_counter.FlopCounterMode`;
-the achieved FLOP/s of the sampler at the largest size is divided by the fp32 matmul FLOP/s
-measured in the same run (one thread each, the shared 2-core CPU):
+vertices. One sampler step's FLOPs are counted with `torch.utils.flop_counter.FlopCounterMode`
+through `lato2.nn.flops.flop_counter`, which adds the CPU attention kernel that torch's table
+lacks (before session 10 this bench counted attention as 0 FLOPs). The achieved FLOP/s of the
+sampler at the largest size (all steps, the once-per-sample basis included in the time) is
+divided by the fp32 matmul FLOP/s measured in the same run (one thread each, the shared
+2-core CPU):
 
     python bench/bench_tflow.py [--tflow build/tflow --tvae build/tvae]
 
@@ -23,12 +26,12 @@ from pathlib import Path
 import numpy as np
 import torch
 import trimesh
-from torch.utils.flop_counter import FlopCounterMode
 
 from lato2.config import load_params
 from lato2.flow import generator_for, noise_like
 from lato2.mesh.normalize import normalize_points
 from lato2.mesh.obj import load_obj
+from lato2.nn.flops import flop_counter
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ball_pivoting
 from lato2.tflow.basis import latent_basis
@@ -114,7 +117,7 @@ def main() -> None:
         basis = None
         if tflow.config.parametrisation == "sketch":  # computed once per sample, not per step
             basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, tflow.config.pair_k)
-        with FlopCounterMode(display=False) as fc:
+        with flop_counter() as fc:
             tflow(
                 zt, torch.full((1,), 0.5), coords, valid, grid, torch.zeros(1, dtype=torch.bool),
                 basis,

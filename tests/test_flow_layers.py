@@ -86,3 +86,22 @@ def test_neighbour_attention_equals_masked_dense_attention() -> None:
     assert torch.equal(
         knn.idx[0, :25].sort(1).values, d.topk(6, largest=False).indices.sort(1).values
     )
+
+
+def test_flop_counter_counts_cpu_attention() -> None:
+    """One self-attention layer: qkv and output projections plus QK^T and AV, forward and
+    backward (torch's own counter alone misses the CPU attention kernel)."""
+    from lato2.nn.flops import flop_counter
+    from lato2.nn.layers import Attention
+
+    b, n, d, h = 2, 50, 32, 4
+    layer = Attention(d, h)
+    x = torch.randn(b, n, d)
+    with flop_counter() as fc:
+        layer(x, None)
+    linear = 2 * b * n * d * (3 * d) + 2 * b * n * d * d
+    attention = 4 * b * n * n * d  # QK^T and AV, 2 FLOPs per multiply-add, summed over heads
+    assert fc.get_total_flops() == linear + attention
+    with flop_counter() as fc:
+        layer(x.requires_grad_(), None).sum().backward()
+    assert fc.get_total_flops() == 3 * linear + attention + int(2.5 * attention)
