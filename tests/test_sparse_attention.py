@@ -13,6 +13,7 @@ from lato2.sparse import (
     grouped_attention,
     window_partition,
 )
+from lato2.sparse.attention import _plan
 from lato2.sparse.testing import random_sparse
 
 
@@ -48,6 +49,17 @@ def test_window_attention_matches_dense_per_window(shift: int) -> None:
     perm, off = window_partition(x, 4, shift)
     assert off[-1] == x.num_voxels and len(off) == cells.shape[0] + 1
     assert torch.equal(torch.sort(perm).values, torch.arange(x.num_voxels))
+
+
+def test_plan_does_not_pad_a_short_group_to_a_long_one() -> None:
+    """Groups of 100, 95 and 20 tokens: the two long ones share a call (each fills >= 80% of
+    the padded slot), the short one gets its own, and every group is planned exactly once."""
+    lens = torch.tensor([20, 100, 95])
+    calls = _plan(lens, lens, heads=2, max_scores=1 << 20)
+    groups = [sorted(c[:, 0].tolist()) for c in calls]
+    assert groups == [[1, 2], [0]]
+    assert [sorted(g for c in calls for g in c[:, 0].tolist())] == [[0, 1, 2]]
+    assert [len(c) for c in _plan(lens, lens, 2, 1 << 20, min_fill=0.0)] == [3]
 
 
 def test_chunked_plan_equals_one_call() -> None:

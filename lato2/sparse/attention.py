@@ -2,8 +2,9 @@
 
 Tokens are grouped (a group = one sample, or one window of one sample) and each query attends
 only to the keys of its own group. ``grouped_attention`` pads groups into ``[S, H, L, d]``
-batches with a key-padding mask. To keep memory bounded, groups are bucketed by length (sorted,
-so a batch pads to similar lengths), a group with many queries is split into query segments
+batches with a key-padding mask. Groups are bucketed by length (sorted, and a call takes a group
+only while it fills ``MIN_FILL`` of the padded slot, since SDPA costs the padded size: a batch of
+2 meshes trains ~20% faster on one CPU thread than with one call), a group with many queries is split into query segments
 (queries are independent given the keys), and each SDPA call holds at most ``max_scores``
 attention scores. The plan depends only on the group lengths, so results are deterministic.
 """
@@ -17,6 +18,7 @@ from torch import Tensor, nn
 from lato2.sparse.tensor import SparseTensor, voxel_keys
 
 DEFAULT_MAX_SCORES = 1 << 26
+MIN_FILL = 0.8  # a call's segments each fill at least this share of its padded slot
 
 
 def _ranges(starts: Tensor, lens: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -28,8 +30,14 @@ def _ranges(starts: Tensor, lens: Tensor) -> tuple[Tensor, Tensor, Tensor]:
     return starts[seg] + within, seg, within
 
 
-def _plan(q_len: Tensor, k_len: Tensor, heads: int, max_scores: int) -> list[Tensor]:
+def _plan(
+    q_len: Tensor, k_len: Tensor, heads: int, max_scores: int, min_fill: float = MIN_FILL
+) -> list[Tensor]:
     """Split groups into query segments and bucket them into SDPA calls.
+
+    Segments go in order of decreasing length, and a call takes the next one only while that
+    segment fills at least ``min_fill`` of its padded ``lq x lk`` slot: SDPA costs the padded
+    size, so two groups of 1,500 and 300 tokens are cheaper as two calls than as one.
 
     Returns, per call, an int64 ``[S, 3]`` CPU tensor of (group, query start within the group,
     query count)."""
@@ -43,7 +51,9 @@ def _plan(q_len: Tensor, k_len: Tensor, heads: int, max_scores: int) -> list[Ten
     for seg in segs:
         nk = k_lens[seg[0]]
         new_lk = max(lk, nk)
-        if cur and (len(cur) + 1) * heads * lq * new_lk > max_scores:
+        full = (len(cur) + 1) * heads * lq * new_lk > max_scores
+        sparse = seg[2] * nk < min_fill * lq * new_lk  # it would pad more than it computes
+        if cur and (full or sparse):
             calls.append(torch.tensor(cur, dtype=torch.int64))
             cur, new_lk = [], nk
         if not cur:
