@@ -116,7 +116,7 @@ vvae:
     schedule: cosine
     warmup_steps: 20
     min_lr_ratio: 0.05
-    max_steps: 1200
+    max_steps: 1000  # 1200 until session 10: val vertex F1 0.9462 vs 0.9468 (docs/experiments.md)
     checkpoint_every: 300
     log_every: 10
     eval_every: 0

@@ -18,7 +18,7 @@ from lato2.config.train import TrainConfig
 _VVAE_TRAIN = TrainConfig(
     lr=3e-3,
     batch_size=2,
-    max_steps=1200,
+    max_steps=1000,  # 1200 until session 10 (the DAG budget; docs/experiments.md)
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
