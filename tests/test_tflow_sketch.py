@@ -52,10 +52,13 @@ def grid_mesh(n: int = 5) -> tuple[np.ndarray, np.ndarray]:
     return v.astype(np.float32), e
 
 
-def basis_of(tvae: TVAE, v: np.ndarray, mean: float = 0.0, std: float = 1.0) -> LatentBasis:
+def basis_of(
+    tvae: TVAE, v: np.ndarray, mean: float = 0.0, std: float = 1.0, extended: bool = False
+) -> LatentBasis:
     x = torch.from_numpy(v)[None]
     ones = np.ones(L, np.float32)
-    return latent_basis(tvae, x, torch.ones(1, len(v), dtype=torch.bool), mean * ones, std * ones)
+    valid = torch.ones(1, len(v), dtype=torch.bool)
+    return latent_basis(tvae, x, valid, mean * ones, std * ones, extended=extended)
 
 
 def test_the_basis_of_the_true_neighbours_is_the_sketch_encoding() -> None:
@@ -98,9 +101,36 @@ def test_the_gabriel_count_finds_the_point_inside_the_diametral_sphere() -> None
     assert (off == 0).all()  # padding candidates carry nothing
 
 
-def sketch_flow(seed: int = 0) -> TFlow:
+def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> None:
+    """Five points of the plane z = 0 with hand-made candidate lists."""
+    x = torch.tensor([[[0.0, 0, 0], [1.0, 0, 0], [0, 1.0, 0], [1.0, 1.0, 0], [0.5, 0.5, 0]]])
+    nbr = torch.tensor([[[4, 1, 2], [4, 0, 3], [4, 0, 3], [4, 1, 2], [0, 1, 2]]])
+    ok = torch.ones(1, 5, 3, dtype=torch.bool)
+    basic = pair_features(x, nbr, ok, torch.ones(1, 5))
+    f = pair_features(x, nbr, ok, torch.ones(1, 5), extended=True)
+    assert f.shape == (1, 5, 3, 14)
+    torch.testing.assert_close(f[..., :7], basic)  # the basic features come first, unchanged
+    # 0-1: 0 is 1's candidate at slot 1; shared candidates {4}
+    torch.testing.assert_close(f[0, 0, 1, 7:10], torch.tensor([1.0, 1 / 3, 1 / 3]))
+    # 0-4: 0 is 4's first candidate; shared {1, 2}
+    torch.testing.assert_close(f[0, 0, 0, 7:10], torch.tensor([1.0, 0.0, 2 / 3]))
+    # 3-4: 3 is not among 4's candidates (slot = K / K); shared {1, 2}
+    torch.testing.assert_close(f[0, 3, 0, 7:10], torch.tensor([0.0, 1.0, 2 / 3]))
+    # a flat patch: every offset lies in the tangent plane, normals agree, planarity 0
+    torch.testing.assert_close(f[..., 10:12], torch.zeros(1, 5, 3, 2), atol=1e-5, rtol=0)
+    torch.testing.assert_close(f[..., 12], torch.ones(1, 5, 3), atol=1e-5, rtol=0)
+    torch.testing.assert_close(f[..., 13], torch.zeros(1, 5, 3), atol=1e-6, rtol=0)
+    lifted = x.clone()
+    lifted[0, 4, 2] = 0.5  # the centre point leaves the plane: 0-4 leaves 0's tangent plane
+    g = pair_features(lifted, nbr, ok, torch.ones(1, 5), extended=True)
+    assert g[0, 0, 0, 10] > 0.1 and g[0, 0, 0, 13] > 0.01  # 4 tilts 0's own normal too
+    assert (pair_features(x, nbr, torch.zeros_like(ok), torch.ones(1, 5), extended=True) == 0).all()
+
+
+def sketch_flow(seed: int = 0, features: str = "basic") -> TFlow:
     torch.manual_seed(seed)
-    cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16)
+    cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16,
+                      pair_features=features)  # fmt: skip
     return dezero_(TFlow(cfg)).eval()
 
 
@@ -123,31 +153,34 @@ def test_sketch_velocity_points_from_z_t_to_the_predicted_clean_latent() -> None
         m(z, t, x, valid)  # the sketch flow cannot run without its basis
 
 
-def test_permuting_vertices_permutes_the_sketch_velocity() -> None:
-    tvae, m = tiny_tvae(), sketch_flow()
+@pytest.mark.parametrize("features", ["basic", "extended"])
+def test_permuting_vertices_permutes_the_sketch_velocity(features: str) -> None:
+    tvae, m, ext = tiny_tvae(), sketch_flow(features=features), features == "extended"
     v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
     z, x, valid = flow_inputs(v, 2)
     t = torch.tensor([0.7])
-    out = m(z, t, x, valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, v))
+    out = m(z, t, x, valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, v, extended=ext))
     perm = torch.randperm(14, generator=torch.Generator().manual_seed(5))
     vp = v[perm.numpy()]
-    out_p = m(z[:, perm], t, x[:, perm], valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, vp))
+    bp = basis_of(tvae, vp, extended=ext)
+    out_p = m(z[:, perm], t, x[:, perm], valid, occ_of([(z[0], x[0])]), None, bp)
     torch.testing.assert_close(out_p, out[:, perm], atol=1e-5, rtol=0)
     assert out[0].std(0).min() > 1e-3
 
 
-def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str) -> FlowMesh:
+def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str, extended: bool = False) -> FlowMesh:
     z = np.zeros((len(v), L), np.float32)
     occ = np.floor((v + 0.5) * 8).astype(np.int64)
     ones = np.ones(L, np.float32)
-    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones)
+    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones, extended=extended)
     return with_basis(FlowMesh(name, v, z, occ, e), fn)
 
 
-def test_a_mesh_is_unaffected_by_its_batch_and_its_padding() -> None:
-    tvae, m = tiny_tvae(), sketch_flow()
-    a = fmesh(*grid_mesh(3), tvae, "a")
-    b = fmesh(*grid_mesh(5), tvae, "b")
+@pytest.mark.parametrize("features", ["basic", "extended"])
+def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str) -> None:
+    tvae, m, ext = tiny_tvae(), sketch_flow(features=features), features == "extended"
+    a = fmesh(*grid_mesh(3), tvae, "a", ext)
+    b = fmesh(*grid_mesh(5), tvae, "b", ext)
     alone, both = collate_flow([a], 8), collate_flow([a, b], 8)
     assert both.basis.nbr.shape == (2, 25, K) and alone.basis.nbr.shape == (1, 9, 8)
     assert not both.basis.ok[0, :, 8:].any() and not both.basis.ok[0, 9:].any()

@@ -68,6 +68,10 @@ class TFlowConfig(Section):
     # sketch: candidates scored per vertex, its pair_k nearest (of the T-VAE's
     # sketch_solve_k); on the default val meshes the 32 nearest hold 98.6% of the true edges
     pair_k: int = Field(32, ge=1)
+    # sketch: the pair head's position-only features (lato2/tflow/pair_geometry.py): basic
+    # (offset, length, rank, Gabriel count) or extended (+ mutual rank, shared neighbours,
+    # PCA normals). The class default stays basic so that older checkpoints load as trained.
+    pair_features: Literal["basic", "extended"] = "basic"
     edge_hidden: int = Field(128, ge=1)  # sketch: the pair head's MLP width
     # sketch: the sample is the basis of the last step's pair weights thresholded here
     # (0: the Euler end itself, soft weights); the decoder was trained on 0/1 neighbours

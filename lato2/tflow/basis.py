@@ -50,12 +50,14 @@ def latent_basis(
     mean: np.ndarray,
     std: np.ndarray,
     k: int | None = None,
+    extended: bool = False,
 ) -> LatentBasis:
     """The basis of a padded batch ``coords [B,N,3]`` (``valid [B,N]``) under the T-VAE's
     offset sketch, normalised by the latent stats ``mean``, ``std`` ``[L]``, restricted to
     each vertex's ``k`` nearest candidates (None: all ``sketch_solve_k``). The solve still
     uses every atom, so the latent of a connectivity within them is exactly the T-VAE's;
-    neighbours farther out are left to the decoder's edge MLP."""
+    neighbours farther out are left to the decoder's edge MLP. ``extended``: the pair
+    features of ``tflow.pair_features: extended`` (`pair_features`)."""
     sketch = tvae.sketch
     if sketch is None:
         raise ValueError("tflow.parametrisation 'sketch' needs a T-VAE with offset_sketch: true")
@@ -67,7 +69,7 @@ def latent_basis(
     s = torch.as_tensor(np.asarray(std), dtype=raw.dtype, device=device)
     kk = raw.shape[2] if k is None else min(k, raw.shape[2])
     nbr, ok = frame.nbr[..., :kk], (frame.nbr_ok & valid.to(device)[..., None])[..., :kk]
-    feats = pair_features(frame.x, nbr, ok, frame.scale[:, None] * frame.local)
+    feats = pair_features(frame.x, nbr, ok, frame.scale[:, None] * frame.local, extended=extended)
     return LatentBasis(raw[:, :, :kk] / s * ok[..., None], m / s, nbr, ok, feats)
 
 

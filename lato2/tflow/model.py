@@ -38,6 +38,7 @@ from lato2.nn.timestep import TimestepEmbed
 from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.tflow.basis import LatentBasis
 from lato2.tflow.context import GeoContext
+from lato2.tflow.pair_geometry import num_pair_features
 from lato2.tflow.pair_head import PairHead
 
 PRIOR_LOGIT = -2.5  # about 5 true neighbours among 64 candidates: a fresh head predicts that
@@ -67,7 +68,8 @@ class TFlow(nn.Module):
             for _ in range(c.depth)
         )
         if c.parametrisation == "sketch":
-            self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT)
+            nf = num_pair_features(c.pair_features == "extended")
+            self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT, nf)
         else:
             self.out = nn.Linear(c.width, c.latent_dim)
             nn.init.zeros_(self.out.weight)

@@ -23,12 +23,19 @@ from lato2.tflow.pair_geometry import NUM_PAIR_FEATURES
 
 
 class PairHead(nn.Module):
-    def __init__(self, dim: int, hidden: int, depth: int, prior_logit: float) -> None:
+    def __init__(
+        self,
+        dim: int,
+        hidden: int,
+        depth: int,
+        prior_logit: float,
+        num_features: int = NUM_PAIR_FEATURES,
+    ) -> None:
         super().__init__()
         self.proj_i = nn.Linear(dim, hidden)
         self.proj_j = nn.Linear(dim, hidden, bias=False)
         self.geo = nn.Sequential(
-            nn.Linear(NUM_PAIR_FEATURES, hidden), nn.ReLU(), nn.Linear(hidden, hidden, bias=False)
+            nn.Linear(num_features, hidden), nn.ReLU(), nn.Linear(hidden, hidden, bias=False)
         )
         self.hidden = nn.ModuleList(nn.Linear(hidden, hidden) for _ in range(depth - 1))
         self.out = nn.Linear(hidden, 1)

@@ -61,7 +61,7 @@ def sample_latent(
     if model.config.parametrisation == "sketch":
         if tvae is None:
             raise ValueError("a sketch-parametrised T-Flow samples through a T-VAE: pass tvae")
-        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, model.config.pair_k)
+        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, *basis_args(model))
         basis = basis.to(device)
 
     inpaint = None
@@ -95,6 +95,11 @@ def sample_latent(
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return z * std + mean
+
+
+def basis_args(model: TFlow) -> tuple[int, bool]:
+    """The ``(k, extended)`` arguments of `latent_basis` for this flow's pair head."""
+    return model.config.pair_k, model.config.pair_features == "extended"
 
 
 @torch.no_grad()

@@ -85,7 +85,10 @@ def _train(
     stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
     basis_fn = None
     if cfg.parametrisation == "sketch":  # the pair labels and basis come with each mesh
-        basis_fn = partial(latent_basis, tvae.eval(), mean=stats.mean, std=stats.std, k=cfg.pair_k)
+        basis_fn = partial(
+            latent_basis, tvae.eval(), mean=stats.mean, std=stats.std, k=cfg.pair_k,
+            extended=cfg.pair_features == "extended",
+        )  # fmt: skip
     data = PackDataset(
         store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic,
         min_packs=cfg.train.batch_size, basis_fn=basis_fn,
