@@ -231,6 +231,7 @@ tflow:
   parametrisation: sketch
   edge_weight: 1.0
   pair_k: 32
+  pair_features: basic  # extended: + mutual rank, shared neighbours, PCA normals (lato2/tflow/pair_geometry.py)
   edge_hidden: 128
   edge_depth: 2
   sketch_threshold: 0.4
