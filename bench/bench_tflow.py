@@ -34,10 +34,10 @@ from lato2.mesh.obj import load_obj
 from lato2.nn.flops import flop_counter
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ball_pivoting
-from lato2.tflow.basis import latent_basis
+from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.model import TFlow
 from lato2.tflow.occupancy import occupancy_grid
-from lato2.tflow.sample import LatentStats, basis_args, sample_latent, structure_of
+from lato2.tflow.sample import LatentStats, sample_latent, structure_of
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 
@@ -116,7 +116,9 @@ def main() -> None:
         grid = occupancy_grid([torch.as_tensor(occ)], tflow.config.cg_res)
         basis = None
         if tflow.config.parametrisation == "sketch":  # computed once per sample, not per step
-            basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, *basis_args(tflow))
+            basis = latent_basis(
+                tvae, coords, valid, stats.mean, stats.std, **basis_args(tflow.config)
+            )
         with flop_counter() as fc:
             tflow(
                 zt, torch.full((1,), 0.5), coords, valid, grid, torch.zeros(1, dtype=torch.bool),

@@ -25,10 +25,9 @@ from lato2.flow import generator_for, noise_like, sample
 from lato2.metrics.sets import set_prf
 from lato2.nn.io import load_checked
 from lato2.nn.masks import AdjacencyMask
-from lato2.tflow.basis import latent_basis, neighbour_labels
+from lato2.tflow.basis import basis_args, latent_basis, neighbour_labels
 from lato2.tflow.connect import load_tflow
 from lato2.tflow.occupancy import occupancy_grid
-from lato2.tflow.sample import basis_args
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.model import TVAE
 
@@ -90,7 +89,7 @@ def _flow_rows(flow, stats, tvae, it, v, f1, args) -> dict[str, float]:  # noqa:
     x, valid = torch.from_numpy(v)[None], torch.ones(1, len(v), dtype=torch.bool)
     cells = torch.as_tensor(np.asarray(it["coarse_coords"]), dtype=torch.long)
     occ, drop = occupancy_grid([cells], cfg.cg_res), torch.zeros(1, dtype=torch.bool)
-    b = latent_basis(tvae, x, valid, stats.mean, stats.std, *basis_args(flow))
+    b = latent_basis(tvae, x, valid, stats.mean, stats.std, **basis_args(cfg))
     last = []
 
     def vel(z: torch.Tensor, t: torch.Tensor) -> torch.Tensor:

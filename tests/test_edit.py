@@ -23,9 +23,9 @@ from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import save_model
-from lato2.tflow.basis import latent_basis
+from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, basis_args, known_latent, sample_latent
+from lato2.tflow.sample import LatentStats, known_latent, sample_latent
 from lato2.tvae.model import TVAE
 from pipeline.cli import app
 
@@ -52,8 +52,9 @@ def test_inpainted_sampling_holds_the_known_latents_exactly(models: Models) -> N
     hold = np.arange(len(v)) % 3 != 0
     st = models.stats
     z = sample_latent(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae, (hold, e))
-    basis = latent_basis(models.tvae, torch.as_tensor(v)[None],
-                         torch.ones(1, len(v), dtype=torch.bool), st.mean, st.std, *basis_args(models.tflow))  # fmt: skip
+    ones = torch.ones(1, len(v), dtype=torch.bool)
+    args = basis_args(models.tflow.config)
+    basis = latent_basis(models.tvae, torch.as_tensor(v)[None], ones, st.mean, st.std, **args)
     want = known_latent(models.tvae, st, v, e, basis) * torch.as_tensor(st.std) + torch.as_tensor(
         st.mean
     )

@@ -53,12 +53,12 @@ def grid_mesh(n: int = 5) -> tuple[np.ndarray, np.ndarray]:
 
 
 def basis_of(
-    tvae: TVAE, v: np.ndarray, mean: float = 0.0, std: float = 1.0, extended: bool = False
+    tvae: TVAE, v: np.ndarray, mean: float = 0.0, std: float = 1.0, features: str = "basic"
 ) -> LatentBasis:
     x = torch.from_numpy(v)[None]
     ones = np.ones(L, np.float32)
     valid = torch.ones(1, len(v), dtype=torch.bool)
-    return latent_basis(tvae, x, valid, mean * ones, std * ones, extended=extended)
+    return latent_basis(tvae, x, valid, mean * ones, std * ones, features=features)
 
 
 def test_the_basis_of_the_true_neighbours_is_the_sketch_encoding() -> None:
@@ -107,7 +107,7 @@ def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> N
     nbr = torch.tensor([[[4, 1, 2], [4, 0, 3], [4, 0, 3], [4, 1, 2], [0, 1, 2]]])
     ok = torch.ones(1, 5, 3, dtype=torch.bool)
     basic = pair_features(x, nbr, ok, torch.ones(1, 5))
-    f = pair_features(x, nbr, ok, torch.ones(1, 5), extended=True)
+    f = pair_features(x, nbr, ok, torch.ones(1, 5), features="extended")
     assert f.shape == (1, 5, 3, 14)
     torch.testing.assert_close(f[..., :7], basic)  # the basic features come first, unchanged
     # 0-1: 0 is 1's candidate at slot 1; shared candidates {4}
@@ -122,9 +122,11 @@ def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> N
     torch.testing.assert_close(f[..., 13], torch.zeros(1, 5, 3), atol=1e-6, rtol=0)
     lifted = x.clone()
     lifted[0, 4, 2] = 0.5  # the centre point leaves the plane: 0-4 leaves 0's tangent plane
-    g = pair_features(lifted, nbr, ok, torch.ones(1, 5), extended=True)
+    g = pair_features(lifted, nbr, ok, torch.ones(1, 5), features="extended")
     assert g[0, 0, 0, 10] > 0.1 and g[0, 0, 0, 13] > 0.01  # 4 tilts 0's own normal too
-    assert (pair_features(x, nbr, torch.zeros_like(ok), torch.ones(1, 5), extended=True) == 0).all()
+    assert (
+        pair_features(x, nbr, torch.zeros_like(ok), torch.ones(1, 5), features="extended") == 0
+    ).all()
 
 
 def sketch_flow(seed: int = 0, features: str = "basic") -> TFlow:
@@ -155,32 +157,32 @@ def test_sketch_velocity_points_from_z_t_to_the_predicted_clean_latent() -> None
 
 @pytest.mark.parametrize("features", ["basic", "extended"])
 def test_permuting_vertices_permutes_the_sketch_velocity(features: str) -> None:
-    tvae, m, ext = tiny_tvae(), sketch_flow(features=features), features == "extended"
+    tvae, m = tiny_tvae(), sketch_flow(features=features)
     v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
     z, x, valid = flow_inputs(v, 2)
     t = torch.tensor([0.7])
-    out = m(z, t, x, valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, v, extended=ext))
+    out = m(z, t, x, valid, occ_of([(z[0], x[0])]), None, basis_of(tvae, v, features=features))
     perm = torch.randperm(14, generator=torch.Generator().manual_seed(5))
     vp = v[perm.numpy()]
-    bp = basis_of(tvae, vp, extended=ext)
+    bp = basis_of(tvae, vp, features=features)
     out_p = m(z[:, perm], t, x[:, perm], valid, occ_of([(z[0], x[0])]), None, bp)
     torch.testing.assert_close(out_p, out[:, perm], atol=1e-5, rtol=0)
     assert out[0].std(0).min() > 1e-3
 
 
-def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str, extended: bool = False) -> FlowMesh:
+def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str, features: str = "basic") -> FlowMesh:
     z = np.zeros((len(v), L), np.float32)
     occ = np.floor((v + 0.5) * 8).astype(np.int64)
     ones = np.ones(L, np.float32)
-    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones, extended=extended)
+    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones, features=features)
     return with_basis(FlowMesh(name, v, z, occ, e), fn)
 
 
 @pytest.mark.parametrize("features", ["basic", "extended"])
 def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str) -> None:
-    tvae, m, ext = tiny_tvae(), sketch_flow(features=features), features == "extended"
-    a = fmesh(*grid_mesh(3), tvae, "a", ext)
-    b = fmesh(*grid_mesh(5), tvae, "b", ext)
+    tvae, m = tiny_tvae(), sketch_flow(features=features)
+    a = fmesh(*grid_mesh(3), tvae, "a", features)
+    b = fmesh(*grid_mesh(5), tvae, "b", features)
     alone, both = collate_flow([a], 8), collate_flow([a, b], 8)
     assert both.basis.nbr.shape == (2, 25, K) and alone.basis.nbr.shape == (1, 9, 8)
     assert not both.basis.ok[0, :, 8:].any() and not both.basis.ok[0, 9:].any()

@@ -6,7 +6,8 @@ batches with a key-padding mask. Groups are bucketed by length: sorted, and a ca
 group only while it fills ``MIN_FILL`` of the padded slot, since SDPA costs the padded size (a
 batch of 2 meshes trains ~20% faster on one CPU thread than in one call). A group with many
 queries is split into query segments (queries are independent given the keys), and each SDPA
-call holds at most ``max_scores`` attention scores. The plan depends only on the group lengths, so results are deterministic.
+call holds at most ``max_scores`` attention scores. The plan depends only on the group
+lengths, so results are deterministic.
 """
 
 from __future__ import annotations

@@ -16,13 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from lato2.tflow.pair_geometry import pair_features
+from lato2.config.tflow import TFlowConfig
+from lato2.tflow.pair_geometry import PairFeatures, pair_features
 from lato2.tvae.batch import TopoBatch
 from lato2.tvae.model import TVAE
 
@@ -50,14 +52,14 @@ def latent_basis(
     mean: np.ndarray,
     std: np.ndarray,
     k: int | None = None,
-    extended: bool = False,
+    features: PairFeatures = "basic",
 ) -> LatentBasis:
     """The basis of a padded batch ``coords [B,N,3]`` (``valid [B,N]``) under the T-VAE's
     offset sketch, normalised by the latent stats ``mean``, ``std`` ``[L]``, restricted to
     each vertex's ``k`` nearest candidates (None: all ``sketch_solve_k``). The solve still
     uses every atom, so the latent of a connectivity within them is exactly the T-VAE's;
-    neighbours farther out are left to the decoder's edge MLP. ``extended``: the pair
-    features of ``tflow.pair_features: extended`` (`pair_features`)."""
+    neighbours farther out are left to the decoder's edge MLP. ``features``: which pair
+    features (`pair_features`). `basis_args` gives ``k`` and ``features`` of a flow config."""
     sketch = tvae.sketch
     if sketch is None:
         raise ValueError("tflow.parametrisation 'sketch' needs a T-VAE with offset_sketch: true")
@@ -69,8 +71,14 @@ def latent_basis(
     s = torch.as_tensor(np.asarray(std), dtype=raw.dtype, device=device)
     kk = raw.shape[2] if k is None else min(k, raw.shape[2])
     nbr, ok = frame.nbr[..., :kk], (frame.nbr_ok & valid.to(device)[..., None])[..., :kk]
-    feats = pair_features(frame.x, nbr, ok, frame.scale[:, None] * frame.local, extended=extended)
+    feats = pair_features(frame.x, nbr, ok, frame.scale[:, None] * frame.local, features=features)
     return LatentBasis(raw[:, :, :kk] / s * ok[..., None], m / s, nbr, ok, feats)
+
+
+def basis_args(config: TFlowConfig) -> dict[str, Any]:
+    """The keyword arguments of `latent_basis` that a flow's config fixes (its pair head's
+    candidates and features), so training and sampling build the same basis."""
+    return {"k": config.pair_k, "features": config.pair_features}
 
 
 def pad_bases(bases: Sequence[LatentBasis], n: int) -> LatentBasis:

@@ -68,7 +68,7 @@ class TFlow(nn.Module):
             for _ in range(c.depth)
         )
         if c.parametrisation == "sketch":
-            nf = num_pair_features(c.pair_features == "extended")
+            nf = num_pair_features(c.pair_features)
             self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT, nf)
         else:
             self.out = nn.Linear(c.width, c.latent_dim)

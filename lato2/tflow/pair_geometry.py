@@ -11,7 +11,7 @@ classical cues directly, per candidate ``j`` (the k-th nearest of ``i``):
   ``ij`` (0 for a Gabriel edge; any point inside it is nearer to i than j is, so it is
   among i's earlier candidates and the count is exact), as ``log1p``, and the smallest
   distance of one of them to the sphere's centre, over its radius.
-With ``extended`` (``tflow.pair_features: extended``), seven more cues that learned meshing
+With ``features="extended"`` (``tflow.pair_features: extended``), seven more cues that learned meshing
 methods use and that a 500-step CPU model does not find alone:
 - mutual nearness: whether i is among j's own candidates, and at which rank (mesh edges are
   mostly mutual near neighbours; a pair across a thin part is often one-sided);
@@ -24,16 +24,20 @@ All come from the binned positions that the T-VAE sees, without gradients.
 
 from __future__ import annotations
 
+from typing import Literal
+
 import torch
 from torch import Tensor
+
+PairFeatures = Literal["basic", "extended"]  # the values of tflow.pair_features
 
 NUM_PAIR_FEATURES = 7
 NUM_EXTENDED_FEATURES = 14
 NORMAL_K = 8
 
 
-def num_pair_features(extended: bool) -> int:
-    return NUM_EXTENDED_FEATURES if extended else NUM_PAIR_FEATURES
+def num_pair_features(features: PairFeatures) -> int:
+    return NUM_EXTENDED_FEATURES if features == "extended" else NUM_PAIR_FEATURES
 
 
 @torch.no_grad()
@@ -43,14 +47,14 @@ def pair_features(
     ok: Tensor,
     spacing: Tensor,
     chunk: int = 1024,
-    extended: bool = False,
+    features: PairFeatures = "basic",
 ) -> Tensor:
     """``[B,N,K,F]`` (F = `num_pair_features`) for positions ``x [B,N,3]``, candidates
     ``nbr [B,N,K]`` (``ok`` marks real ones) and each vertex's spacing ``[B,N]`` (absolute
     units)."""
     b, n, k = nbr.shape
-    out = x.new_zeros(b, n, k, num_pair_features(extended))
-    normal, planarity = local_normals(x, nbr, ok) if extended else (None, None)
+    out = x.new_zeros(b, n, k, num_pair_features(features))
+    surface = local_normals(x, nbr, ok) if features == "extended" else None
     rank = torch.arange(k, device=x.device, dtype=x.dtype) / max(k, 1)
     for r0 in range(0, n, chunk):
         r1 = min(n, r0 + chunk)
@@ -71,11 +75,9 @@ def pair_features(
              inside.log1p()[..., None], nearest[..., None]],
             dim=-1,
         )  # fmt: skip
-        if normal is not None and planarity is not None:
+        if surface is not None:
             unit = off / length[..., None].clamp_min(1e-9)
-            out[:, r0:r1, :, NUM_PAIR_FEATURES:] = _extended(
-                nbr, ok, r0, r1, unit, normal, planarity
-            )
+            out[:, r0:r1, :, NUM_PAIR_FEATURES:] = _extended(nbr, ok, r0, r1, unit, *surface)
     return out * ok[..., None]
 
 

@@ -14,7 +14,7 @@ from torch import Tensor
 from lato2.data.latent_stats import STATS_FILE, LatentStats
 from lato2.flow import generator_for, noise_like, sample
 from lato2.flow.sampler import Inpaint
-from lato2.tflow.basis import LatentBasis, latent_basis, neighbour_labels
+from lato2.tflow.basis import LatentBasis, basis_args, latent_basis, neighbour_labels
 from lato2.tflow.model import FlowOutput, TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
 from lato2.tvae.model import TVAE
@@ -61,7 +61,7 @@ def sample_latent(
     if model.config.parametrisation == "sketch":
         if tvae is None:
             raise ValueError("a sketch-parametrised T-Flow samples through a T-VAE: pass tvae")
-        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, *basis_args(model))
+        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, **basis_args(model.config))
         basis = basis.to(device)
 
     inpaint = None
@@ -95,11 +95,6 @@ def sample_latent(
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return z * std + mean
-
-
-def basis_args(model: TFlow) -> tuple[int, bool]:
-    """The ``(k, extended)`` arguments of `latent_basis` for this flow's pair head."""
-    return model.config.pair_k, model.config.pair_features == "extended"
 
 
 @torch.no_grad()

@@ -19,7 +19,7 @@ from lato2.data.latents import open_latents
 from lato2.data.store import SampleStore, open_store
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import evaluate_anchor
-from lato2.tflow.basis import latent_basis
+from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.connect import load_tflow
 from lato2.tflow.data import PackDataset, collate_packs
 from lato2.tflow.evaluate import evaluate_meshes, split_by_size
@@ -86,9 +86,8 @@ def _train(
     basis_fn = None
     if cfg.parametrisation == "sketch":  # the pair labels and basis come with each mesh
         basis_fn = partial(
-            latent_basis, tvae.eval(), mean=stats.mean, std=stats.std, k=cfg.pair_k,
-            extended=cfg.pair_features == "extended",
-        )  # fmt: skip
+            latent_basis, tvae.eval(), mean=stats.mean, std=stats.std, **basis_args(cfg)
+        )
     data = PackDataset(
         store, latents, cfg.max_vertices, cfg.token_budget, params.data.use_synthetic,
         min_packs=cfg.train.batch_size, basis_fn=basis_fn,
