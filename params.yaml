@@ -322,6 +322,15 @@ generate:
   poisson_depth: 8
   count_control: decode  # or flow: c_vn alone, the paper (docs/experiments.md, Session 9)
   num_threads: 0  # torch default: every core (one process; inference only)
+  # geometric refinement (lato2/generate/refine.py; docs/experiments.md, Session 11):
+  # decode 4N voxels and keep N by farthest-point sampling, snap them onto the condition,
+  # close the short holes after the T-Flow. vertex_oversample 1 + snap/close_holes false =
+  # the paper's path
+  vertex_oversample: 4
+  snap: true
+  snap_neighbours: 8
+  close_holes: true
+  max_hole_edges: 256
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
 edit:

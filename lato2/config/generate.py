@@ -23,6 +23,16 @@ class GenerateConfig(Section):
     # paper), which at CPU scale does not set the count (docs/experiments.md, Session 9)
     count_control: Literal["decode", "flow"] = "decode"
     num_threads: int = Field(0, ge=0)  # torch CPU threads; 0 = torch default (every core)
+    # geometric refinement (lato2/generate/refine.py): with count control at decoding the
+    # V-VAE keeps vertex_oversample x N voxels and farthest-point sampling keeps N (1 = the
+    # paper: the N most probable); snap moves each vertex onto the plane of its
+    # snap_neighbours nearest condition points; close_holes fills boundary loops of at most
+    # max_hole_edges edges (a fill is kept only if it adds no self-intersecting face)
+    vertex_oversample: int = Field(4, ge=1, le=64)
+    snap: bool = True
+    snap_neighbours: int = Field(8, ge=3, le=64)
+    close_holes: bool = True
+    max_hole_edges: int = Field(256, ge=3)
 
     @model_validator(mode="after")
     def _scales(self) -> GenerateConfig:

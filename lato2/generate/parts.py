@@ -22,6 +22,7 @@ from lato2.config import Params
 from lato2.edit.merge import Models as EditModels
 from lato2.edit.stitch import stitch
 from lato2.generate.pipeline import Generated, Models
+from lato2.generate.refine import close_surface, refine_vertices
 from lato2.grid import voxelize
 from lato2.tflow.connect import connect_loaded
 from lato2.vflow.evaluate import Sampler, generate_vertices
@@ -113,10 +114,12 @@ def generate_parts(
         if inside.sum() < 16:
             raise ValueError(f"part {j}: {int(inside.sum())} condition points; need 16")
         nrm = None if normals is None else normals[inside]
+        local = frame.to_part(points[inside])
         _, _, v = generate_vertices(
-            models.vflow, models.vvae, models.vflow_stats, frame.to_part(points[inside]),
-            nrm, num_vertices, sampler, f"{key}/part{j}",
+            models.vflow, models.vvae, models.vflow_stats, local, nrm, num_vertices, sampler,
+            f"{key}/part{j}", oversample=params.generate.vertex_oversample,
         )  # fmt: skip
+        v = refine_vertices(v, num_vertices, local, params.generate, sampler.count_decode)
         say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
         pieces.append(v)
         frames.append(frame)
@@ -133,5 +136,6 @@ def generate_parts(
             m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
             meshes.append(m.with_vertices(f.from_part(m.vertices)))
         mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
+    mesh = close_surface(mesh, params.generate)
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

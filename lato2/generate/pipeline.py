@@ -2,8 +2,9 @@
 vertex count in, a polygon mesh out.
 
 S = the cloud's occupied latent cells (`PointStructure`, the same S the V-Flow trained on)
--> V-Flow latent on S (count control log2 N, CFG) -> V-VAE decoder -> vertices -> T-Flow
-latent (c_g from the same S) -> T-VAE decoder -> edges -> `recover_faces` -> polygons. Each
+-> V-Flow latent on S (count control log2 N, CFG) -> V-VAE decoder -> vertices (thinned to
+N and snapped onto the condition, `refine`) -> T-Flow latent (c_g from the same S) -> T-VAE
+decoder -> edges -> `recover_faces` -> polygons -> short holes closed (`refine`). Each
 stage reports its wall time through ``report`` (the command's progress lines).
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
+from lato2.generate.refine import close_surface, refine_vertices
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_loaded, load_tflow
@@ -109,10 +111,12 @@ def generate(
     seconds["structure"] = time.perf_counter() - t0
     say(f"structure S: {len(cells)} cells ({seconds['structure']:.2f} s)")
     t0 = time.perf_counter()
+    g = params.generate
     _, _, v = generate_vertices(
         models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
-        sampler, key, structure_points=src,
+        sampler, key, structure_points=src, oversample=g.vertex_oversample,
     )  # fmt: skip
+    v = refine_vertices(v, num_vertices, points, g, sampler.count_decode).astype(np.float32)
     seconds["vertices"] = time.perf_counter() - t0
     say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
     if len(v) < 3:
@@ -123,6 +127,7 @@ def generate(
         v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
         structure=cells if same_grid else None, key=key,
     )  # fmt: skip
+    mesh = close_surface(mesh, g)
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)

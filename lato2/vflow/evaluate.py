@@ -48,10 +48,14 @@ def generate_vertices(
     sampler: Sampler,
     key: str,
     structure_points: np.ndarray | None = None,
+    oversample: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """S from the cloud (``structure_points``, default ``points``), the V-Flow's latent on
     S for the condition ``points`` (+ ``normals``), the V-VAE's decoding: (S cells [C,3],
-    fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]."""
+    fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]. With count control at
+    decoding the V-VAE keeps ``oversample`` x ``num_vertices`` voxels (candidates that
+    `lato2.generate.refine.thin` brings back to the count); the V-Flow's count factor is
+    ``num_vertices`` either way."""
     src = points if structure_points is None else structure_points
     cells = point_cells(src, vflow.config.latent_res, sampler.dilation)
     z = sample_latent(
@@ -59,7 +63,7 @@ def generate_vertices(
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
     )  # fmt: skip
     vvae.eval()
-    count = num_vertices if sampler.count_decode else None
+    count = num_vertices * oversample if sampler.count_decode else None
     fine, pos = decoded_vertices(vvae.decode(z, num_vertices=count), vvae.fine_res)[0]
     return cells, fine, pos
 
