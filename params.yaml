@@ -234,7 +234,11 @@ tflow:
   pair_features: basic  # extended: + mutual rank, shared neighbours, PCA normals (lato2/tflow/pair_geometry.py)
   edge_hidden: 128
   edge_depth: 2
-  sketch_threshold: 0.4
+  # dev set (docs/experiments.md, Session 11): 0.4 and the T-VAE's probabilities gave edge /
+  # face F1 0.722 / 0.342, CD-L1 0.0242; 0.3 with the flow's weights, weak below 0.35,
+  # 0.734 / 0.366 / 0.0197
+  sketch_threshold: 0.3
+  face_weak_prob: 0.35
   train:
     lr: 0.002
     weight_decay: 0.0

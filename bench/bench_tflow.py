@@ -35,9 +35,10 @@ from lato2.nn.flops import flop_counter
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ball_pivoting
 from lato2.tflow.basis import basis_args, latent_basis
+from lato2.tflow.connect import face_config, flow_probs
 from lato2.tflow.model import TFlow
 from lato2.tflow.occupancy import occupancy_grid
-from lato2.tflow.sample import LatentStats, sample_latent, structure_of
+from lato2.tflow.sample import LatentStats, sample_topology, structure_of
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 
@@ -89,7 +90,7 @@ def main() -> None:
     tflow.eval()
     tvae.eval()
     steps = args.steps or tflow.config.steps
-    topo = load_params(args.params).topo
+    topo = face_config(load_params(args.params), tflow)
     print(f"models: {'trained' if trained else 'random init (default config)'}, {steps} steps")
     ref = matmul_flops()
     print(f"fp32 matmul reference: {ref / 1e9:.1f} GFLOP/s")
@@ -98,9 +99,11 @@ def main() -> None:
         v = vertex_set(n)
         occ = structure_of(v, tflow.config.cg_res)
         t0 = time.perf_counter()
-        z = sample_latent(tflow, stats, v, occ, steps, tflow.config.rescale, 0, "bench", tvae)
+        s = sample_topology(tflow, stats, v, occ, steps, tflow.config.rescale, 0, "bench", tvae)
         t1 = time.perf_counter()
-        pred = tvae.decode_edges(v, z)
+        pred = tvae.decode_edges(v, s.z)
+        if tflow.config.face_weak_prob is not None:
+            pred = flow_probs(pred, s)
         t2 = time.perf_counter()
         e, pr = pred.edges.numpy(), pred.probs.numpy()
         dense = 2 * len(e) > tvae.config.recover_max_degree * n

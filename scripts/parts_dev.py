@@ -4,7 +4,8 @@ Per dev mesh (one-component OBJ of --meshes, not in data/raw or tests/data, at m
 --max-vertices), the condition is its surface sample (as `lato2 generate` takes a mesh);
 N is --num-vertices; reported: vertices, faces and CD-L1 against the normalised mesh.
 
-    python scripts/parts_dev.py --meshes DIR --models build --out build/parts_dev.json
+    python scripts/parts_dev.py --meshes DIR --models build --out build/parts_dev.json \
+        [--gallery DIR]   # parts_k1.png, parts_k2.png, parts_k4.png: one row per mesh
 """
 
 from __future__ import annotations
@@ -19,7 +20,9 @@ from lato2.config import load_params
 from lato2.generate.evaluate import surface_scores
 from lato2.generate.parts import generate_parts
 from lato2.generate.pipeline import generate, load_models
+from lato2.generate.plot import GalleryRow, gallery_png
 from lato2.metrics.sampling import sample_surface
+from lato2.utils.atomic import write_bytes
 from lato2.utils.seeding import rng_for
 from lato2.vflow.stage import sampler_of
 
@@ -35,10 +38,11 @@ def main() -> None:
     ap.add_argument("--num-vertices", type=int, default=400)
     ap.add_argument("--limit", type=int, default=3, help="first meshes only (CPU time)")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--gallery", type=Path, default=None, help="folder for parts_k{K}.png")
     args = ap.parse_args()
     params, models = load_params(args.params), load_models(args.models)
     sampler = sampler_of(params, None, None, None)
-    rows = []
+    rows, shown = [], {1: [], 2: [], 4: []}
     for name, mesh in list(dev_meshes(args.meshes, args.max_vertices).items())[: args.limit]:
         tri, _ = mesh.triangulate()
         rng = rng_for(sampler.seed, "condition", name)
@@ -53,6 +57,11 @@ def main() -> None:
             rows.append({"mesh": name, "parts": k, "vertices": g.mesh.num_vertices,
                          "faces": g.mesh.num_faces, "cd_l1": cd})  # fmt: skip
             print(json.dumps(rows[-1]), flush=True)
+            title = f"K={k}: {g.mesh.num_vertices} v, CD-L1 {cd:.3f}"
+            shown[k].append(GalleryRow(name, pts, g.mesh, mesh, title))
+    if args.gallery:
+        for k, gallery in shown.items():
+            write_bytes(args.gallery / f"parts_k{k}.png", gallery_png(gallery))
     if args.out:
         args.out.write_text(json.dumps(rows, indent=1, sort_keys=True))
 

@@ -25,7 +25,7 @@ from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import save_model
 from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, known_latent, sample_latent
+from lato2.tflow.sample import LatentStats, known_latent, sample_topology
 from lato2.tvae.model import TVAE
 from pipeline.cli import app
 
@@ -51,7 +51,7 @@ def test_inpainted_sampling_holds_the_known_latents_exactly(models: Models) -> N
     v, e = mesh.vertices.astype(np.float32), mesh.edges()
     hold = np.arange(len(v)) % 3 != 0
     st = models.stats
-    z = sample_latent(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae, (hold, e))
+    z = sample_topology(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae, (hold, e)).z
     ones = torch.ones(1, len(v), dtype=torch.bool)
     args = basis_args(models.tflow.config)
     basis = latent_basis(models.tvae, torch.as_tensor(v)[None], ones, st.mean, st.std, **args)
@@ -59,7 +59,7 @@ def test_inpainted_sampling_holds_the_known_latents_exactly(models: Models) -> N
         st.mean
     )
     assert torch.equal(z[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
-    free = sample_latent(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae)
+    free = sample_topology(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae).z
     assert not torch.equal(free[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
 
 

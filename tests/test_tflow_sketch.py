@@ -216,3 +216,54 @@ def test_sketch_loss_falls_and_reaches_every_parameter() -> None:
         opt.step()
         first.append(parts["pair_bce"])
     assert np.mean(first[-10:]) < 0.5 * np.mean(first[:5]), (first[:5], first[-10:])
+
+
+def test_candidate_pairs_take_the_larger_weight_of_their_two_directions() -> None:
+    from lato2.tflow.sample import _undirected
+
+    nbr = torch.tensor([[1, 2], [0, 2], [0, 1]])
+    ok = torch.tensor([[True, True], [True, True], [True, False]])
+    w = torch.tensor([[0.2, 0.5], [0.7, 0.1], [0.4, 0.9]])
+    e, p = _undirected(nbr, ok, w)
+    assert e.tolist() == [[0, 1], [0, 2], [1, 2]]
+    assert np.allclose(p, [0.7, 0.5, 0.1])  # (1,2) only from vertex 1: vertex 2's is no candidate
+
+
+def test_flow_probs_replace_the_decoded_probabilities_of_candidate_pairs() -> None:
+    from lato2.tflow.connect import flow_probs
+    from lato2.tflow.sample import TopologySample
+    from lato2.tvae.pairs import PairScores
+
+    pred = PairScores(torch.tensor([[0, 1], [0, 2], [1, 2], [2, 3]]), torch.full((4,), 0.99), 6)
+    s = TopologySample(torch.zeros(4, L), np.array([[0, 1], [0, 3], [1, 2]]),
+                       np.array([0.3, 0.9, 0.6], np.float32))  # fmt: skip
+    got = flow_probs(pred, s)
+    assert torch.equal(got.edges, pred.edges)
+    assert torch.allclose(got.probs, torch.tensor([0.3, 0.99, 0.6, 0.99]))
+    assert flow_probs(pred, TopologySample(torch.zeros(4, L))) is pred  # a velocity flow
+
+
+def test_face_weak_prob_hands_the_flow_weights_to_face_recovery() -> None:
+    from lato2.config import parse_params
+    from lato2.tflow.connect import face_config, predict_edges
+    from lato2.tflow.sample import LatentStats, sample_topology
+
+    tvae, (v, _) = tiny_tvae(), grid_mesh()
+    flow = sketch_flow()
+    st = LatentStats(np.zeros(L, np.float32), np.ones(L, np.float32))
+    args = (tvae, st, v, None, 3, 1.0, 0, "k")
+    plain = predict_edges(flow, *args)
+    flow.config = flow.config.model_copy(update={"face_weak_prob": 0.35})
+    mine = predict_edges(flow, *args)
+    assert torch.equal(plain.edges, mine.edges)  # the same decoded edges ...
+    s = sample_topology(flow, st, v, None, 3, 1.0, 0, "k", tvae)
+    keys = {tuple(e): p for e, p in zip(s.pair_edges.tolist(), s.pair_probs, strict=True)}
+    hit = [i for i, e in enumerate(mine.edges.tolist()) if tuple(e) in keys]
+    assert hit  # ... and the candidate pairs among them carry the flow's weights
+    for i in hit:
+        assert mine.probs[i].item() == pytest.approx(float(keys[tuple(mine.edges[i].tolist())]))
+    params = parse_params({})
+    assert face_config(params, flow).weak_edge_prob == 0.35
+    assert face_config(params, flow).max_face_sides == params.topo.max_face_sides
+    flow.config = flow.config.model_copy(update={"face_weak_prob": None})
+    assert face_config(params, flow) is params.topo

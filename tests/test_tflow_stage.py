@@ -23,7 +23,7 @@ from lato2.tflow.basis import latent_basis
 from lato2.tflow.data import FlowMesh, collate_flow, make_packs, with_basis
 from lato2.tflow.loss import tflow_loss
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, sample_latent
+from lato2.tflow.sample import LatentStats, sample_topology
 from lato2.tflow.stage import train_tflow
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.loss import model_loss
@@ -121,7 +121,7 @@ def test_overfit_one_mesh_then_sampling_decodes_its_edges(parametrisation: str) 
             opt.step()
             losses.append(float(loss))
         assert np.mean(losses[-50:]) < 0.1 * np.mean(losses[:10]), (losses[:10], losses[-50:])
-        z = sample_latent(flow, stats, v, None, 24, 1.0, 0, "fish", tvae)
+        z = sample_topology(flow, stats, v, None, 24, 1.0, 0, "fish", tvae).z
         pred = tvae.decode_edges(v, z)
         target = e
         if parametrisation == "sketch":
@@ -149,10 +149,10 @@ def test_sampling_is_deterministic_per_seed_and_key() -> None:
     st = LatentStats(np.zeros(4, np.float32), np.ones(4, np.float32))
     m = _mesh(12, 3)
     occ = m.occupancy
-    a = sample_latent(flow, st, m.vertices, occ, 6, 1.0, 7, "k")
-    assert torch.equal(a, sample_latent(flow, st, m.vertices, occ, 6, 1.0, 7, "k"))
-    assert not torch.equal(a, sample_latent(flow, st, m.vertices, occ, 6, 1.0, 8, "k"))
-    assert not torch.equal(a, sample_latent(flow, st, m.vertices, None, 6, 1.0, 7, "k"))
+    a = sample_topology(flow, st, m.vertices, occ, 6, 1.0, 7, "k").z
+    assert torch.equal(a, sample_topology(flow, st, m.vertices, occ, 6, 1.0, 7, "k").z)
+    assert not torch.equal(a, sample_topology(flow, st, m.vertices, occ, 6, 1.0, 8, "k").z)
+    assert not torch.equal(a, sample_topology(flow, st, m.vertices, None, 6, 1.0, 7, "k").z)
 
 
 def _params() -> Params:
@@ -279,8 +279,8 @@ def test_the_regress_baseline_learns_the_latent_in_one_pass() -> None:
         opt.step()
     assert float(loss) < 0.2 * first
     st = LatentStats(np.zeros(4, np.float32), np.ones(4, np.float32))
-    a = sample_latent(flow, st, m.vertices, m.occupancy, 5, 1.0, 0, "a")
-    b = sample_latent(flow, st, m.vertices, m.occupancy, 9, 1.0, 1, "b")
+    a = sample_topology(flow, st, m.vertices, m.occupancy, 5, 1.0, 0, "a").z
+    b = sample_topology(flow, st, m.vertices, m.occupancy, 9, 1.0, 1, "b").z
     assert torch.equal(a, b)  # no noise, no steps: one deterministic pass
     assert float(((a - torch.from_numpy(m.z)) ** 2).mean()) < 0.2 * float(
         torch.from_numpy(m.z).pow(2).mean()

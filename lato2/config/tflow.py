@@ -76,6 +76,11 @@ class TFlowConfig(Section):
     # sketch: the sample is the basis of the last step's pair weights thresholded here
     # (0: the Euler end itself, soft weights); the decoder was trained on 0/1 neighbours
     sketch_threshold: float = Field(0.4, ge=0, lt=1)
+    # sketch: face recovery sees the flow's own last-step pair weights, and those below this
+    # are weak edges (topo.weak_edge_prob's role for the T-Flow's edges; lato2/tflow/
+    # connect.py). None: the T-VAE decoder's probabilities and topo.weak_edge_prob. The
+    # class default stays None so that older checkpoints decode as they were validated.
+    face_weak_prob: float | None = Field(None, gt=0, lt=1)
     edge_depth: int = Field(2, ge=1)
     # training times: logit-normal(t_mean, t_std) (TRELLIS: 1, 1), or uniform
     t_distribution: Literal["logit_normal", "uniform"] = "logit_normal"

@@ -25,7 +25,7 @@ from lato2.edit.quality import self_intersecting_faces
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
-from lato2.tflow.connect import connect_edges, load_tflow
+from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
 from lato2.topology.close import close_holes
@@ -131,7 +131,8 @@ def regenerate(
     edges = np.concatenate([known, e[near]])
     probs = np.concatenate([np.ones(len(known), np.float32), p[near]])
     edges, first = np.unique(edges, axis=0, return_index=True)
-    cand = recover_faces(x, edges, probs[first], params.topo.max_face_sides, params.topo)
+    topo = face_config(params, models.tflow)
+    cand = recover_faces(x, edges, probs[first], topo.max_face_sides, topo)
     new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
     fill: list[np.ndarray] = []
     if params.edit.close_holes:

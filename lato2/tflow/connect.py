@@ -11,19 +11,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import torch
 
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, sample_latent, structure_of
+from lato2.tflow.sample import LatentStats, TopologySample, sample_topology, structure_of
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 from lato2.tvae.pairs import PairScores
 
 if TYPE_CHECKING:
     from lato2.config import Params
+    from lato2.config.topo import TopoConfig
 
 
 def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
@@ -43,9 +45,41 @@ def predict_edges(
     hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PairScores:
     """Edges for a bare vertex set: T-Flow latent (``hold``: the latents of a known part,
-    see `sample_latent`), then the T-VAE decoder."""
-    z = sample_latent(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
-    return tvae.decode_edges(vertices, z)
+    see `sample_topology`), then the T-VAE decoder. With ``tflow.face_weak_prob`` set, the
+    decoded edges carry the flow's own pair weights instead of the T-VAE's probabilities
+    (`flow_probs`)."""
+    s = sample_topology(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
+    pred = tvae.decode_edges(vertices, s.z)
+    return pred if tflow.config.face_weak_prob is None else flow_probs(pred, s)
+
+
+def flow_probs(pred: PairScores, sample: TopologySample) -> PairScores:
+    """``pred`` with each edge's probability replaced by the flow's last-step weight of that
+    pair (kept where the pair is none of the flow's candidates).
+
+    Why: a sketch latent is the basis of 0/1 weights, so the T-VAE decodes it back to
+    near-certain edges, and face recovery can no longer tell the pairs the flow doubted
+    (weights near ``sketch_threshold``) from sure ones. With the flow's weights, the doubted
+    pairs count as weak edges (`face_config`): they close triangles but split no quad."""
+    if sample.pair_edges is None or sample.pair_probs is None or not len(pred.edges):
+        return pred
+    e = pred.edges.cpu().numpy()
+    n = int(max(e.max(), sample.pair_edges.max(initial=0))) + 1
+    keys = sample.pair_edges[:, 0] * n + sample.pair_edges[:, 1]  # sorted (unique's order)
+    want = e[:, 0] * n + e[:, 1]
+    at = np.clip(np.searchsorted(keys, want), 0, max(len(keys) - 1, 0))
+    found = keys[at] == want if len(keys) else np.zeros(len(want), bool)
+    probs = pred.probs.cpu().numpy().copy()
+    probs[found] = sample.pair_probs[at[found]]
+    p = torch.as_tensor(probs, dtype=pred.probs.dtype, device=pred.probs.device)
+    return PairScores(pred.edges, p, pred.num_scored, pred.recall)
+
+
+def face_config(params: Params, tflow: TFlow) -> TopoConfig:
+    """The face-recovery config for this T-Flow's edges: ``params.topo`` with the flow's
+    ``face_weak_prob`` as the weak-edge threshold, when the flow sets one."""
+    weak = tflow.config.face_weak_prob
+    return params.topo if weak is None else params.topo.model_copy(update={"weak_edge_prob": weak})
 
 
 def connect(
@@ -80,9 +114,8 @@ def connect_loaded(
     v = np.asarray(vertices, np.float64)
     pred = connect_edges(vertices, tflow, stats, tvae, params, steps, seed, structure, key)
     e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
-    return PolyMesh.from_polygons(
-        v, recover_faces(v, e, p, params.topo.max_face_sides, params.topo)
-    )
+    topo = face_config(params, tflow)
+    return PolyMesh.from_polygons(v, recover_faces(v, e, p, topo.max_face_sides, topo))
 
 
 def connect_edges(
@@ -98,7 +131,7 @@ def connect_edges(
     hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PairScores:
     """The decoded edges of `connect_loaded`, before face recovery; ``hold`` (editing) keeps
-    the latents of a known part (`lato2.tflow.sample.sample_latent`). It runs on the
+    the latents of a known part (`lato2.tflow.sample.sample_topology`). It runs on the
     caller's torch threads (the `lato2 connect` command: torch's default, every core)."""
     cfg = tflow.config
     v = np.asarray(vertices, np.float32)

@@ -18,7 +18,7 @@ import torch
 from lato2.config import Params
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
-from lato2.tflow.connect import predict_edges
+from lato2.tflow.connect import face_config, predict_edges
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
 from lato2.train import to_device
@@ -51,6 +51,7 @@ def evaluate_meshes(
     seed = params.seed if seed is None else seed
     tflow.eval()
     tvae.eval()
+    scoring = params.model_copy(update={"topo": face_config(params, tflow)})
     out = []
     for i in indices:
         item = store.get(int(i), keys=(*EVAL_KEYS, "coarse_coords", "fine_coords"))
@@ -60,7 +61,9 @@ def evaluate_meshes(
             v, to_gt = pos.astype(np.float32), match_cells(cells, np.asarray(item["fine_coords"]))
         occ = np.asarray(item["coarse_coords"]) if geometry else None
         pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
-        r = score_edges(pred, item, params, tvae.config.recover_max_degree, vertices=v, to_gt=to_gt)
+        r = score_edges(
+            pred, item, scoring, tvae.config.recover_max_degree, vertices=v, to_gt=to_gt
+        )
         out.append(r)
     return out
 

@@ -7,6 +7,8 @@ and the result is denormalised with the train-split stats the flow was trained o
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import torch
 from torch import Tensor
@@ -19,11 +21,22 @@ from lato2.tflow.model import FlowOutput, TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
 from lato2.tvae.model import TVAE
 
-__all__ = ["STATS_FILE", "LatentStats", "sample_latent", "structure_of"]
+__all__ = ["STATS_FILE", "LatentStats", "TopologySample", "sample_topology", "structure_of"]
+
+
+@dataclass
+class TopologySample:
+    """A sampled topology latent and, for a sketch-parametrised flow, the last step's pair
+    weights: ``pair_edges [P,2]`` (i < j, sorted, unique) over the candidate pairs, with
+    ``pair_probs [P]`` the larger of the two directions' probabilities."""
+
+    z: Tensor  # [N,L] denormalised T-VAE latent
+    pair_edges: np.ndarray | None = None
+    pair_probs: np.ndarray | None = None
 
 
 @torch.no_grad()
-def sample_latent(
+def sample_topology(
     model: TFlow,
     stats: LatentStats,
     vertices: np.ndarray,
@@ -86,15 +99,34 @@ def sample_latent(
     else:
         z = sample(velocity, noise, steps, rescale, inpaint)[0]
     thr = model.config.sketch_threshold
-    if basis is not None and thr > 0:  # the last step's pair weights, made 0/1
+    pairs: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+    if basis is not None:
         logits = last[0].logits
         assert logits is not None
-        z = basis.latent(((torch.sigmoid(logits) > thr) & basis.ok).float())[0]
+        w = torch.sigmoid(logits)
+        pairs = _undirected(basis.nbr[0], basis.ok[0], w[0])
+        if thr > 0:  # the last step's pair weights, made 0/1
+            z = basis.latent(((w > thr) & basis.ok).float())[0]
     if inpaint is not None:  # the held entries exactly, whatever the last step did
         z = inpaint.apply(z[None], torch.zeros((), dtype=z.dtype), z[None])[0]
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
-    return z * std + mean
+    return TopologySample(z * std + mean, *pairs)
+
+
+def _undirected(nbr: Tensor, ok: Tensor, w: Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pairs ``[P,2]`` (i < j, sorted) and the larger weight of their directions,
+    from each vertex's candidates ``nbr [N,K]`` (``ok``: real) and weights ``w [N,K]``."""
+    n, k = nbr.shape
+    i = torch.arange(n, device=nbr.device)[:, None].expand(n, k)[ok]
+    j, p = nbr[ok], w[ok].float()
+    key = torch.minimum(i, j) * n + torch.maximum(i, j)
+    uniq, inv = torch.unique(key, return_inverse=True)
+    best = torch.zeros(len(uniq), dtype=p.dtype, device=p.device).scatter_reduce(
+        0, inv, p, reduce="amax", include_self=False
+    )
+    u = uniq.cpu().numpy()
+    return np.stack([u // n, u % n], 1), best.cpu().numpy()
 
 
 @torch.no_grad()
