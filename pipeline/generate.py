@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from pipeline.common import STAGE_ERRORS, ParamsOpt, SplitOpt, StoreOpt, params_or_exit, run_stage
+from pipeline.common import STAGE_ERRORS, ParamsOpt, StoreOpt, params_or_exit, run_stage
 
 ModelsOpt = Annotated[
     Path, typer.Option("--models", help="folder holding vvae/, tvae/, vflow/ and tflow/")
@@ -72,7 +72,10 @@ def generate(
 def eval_generate(
     store: StoreOpt,
     out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
-    split: SplitOpt = None,
+    split: Annotated[
+        str | None,
+        typer.Option("--split", help="train, val, test or all (default: generate.split)"),
+    ] = None,
     params: ParamsOpt = Path("params.yaml"),
     models: ModelsOpt = Path("build"),
     scale: Annotated[

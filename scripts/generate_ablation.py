@@ -7,7 +7,8 @@ model-free reference that skips the V-Flow and the V-VAE: the condition points t
 thinned to N, through the same T-Flow and hole closing. The last row says how much of the
 result the learned vertex placement gives.
 
-    python scripts/generate_ablation.py --store build/samples --models build --out F
+    python scripts/generate_ablation.py --store build/samples --models build --out F \
+        [--params P] [--split all] [--rows reference,paper]
 """
 
 from __future__ import annotations
@@ -32,6 +33,8 @@ def main() -> None:
     ap.add_argument("--models", default="build")
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--split", default=None, help="train, val, test or all (generate.split)")
+    ap.add_argument("--rows", default="", help="only rows whose name holds one of these (comma)")
     a = ap.parse_args()
     base = load_params(a.params)
     g = base.generate
@@ -42,6 +45,8 @@ def main() -> None:
         "+ hole closing (default)": {},
         "reference: condition points, no V-Flow": {},
     }
+    if a.rows:
+        rows = {k: v for k, v in rows.items() if any(w in k for w in a.rows.split(","))}
     out = {}
     real = pipeline.generate_vertices
     for name, update in rows.items():
@@ -54,7 +59,7 @@ def main() -> None:
 
             pipeline.generate_vertices = points_only
         try:
-            m = eval_generate(a.store, None, p, a.models)
+            m = eval_generate(a.store, None, p, a.models, a.split)
         finally:
             pipeline.generate_vertices = real
         out[name] = {k: m[k] for k in KEYS}

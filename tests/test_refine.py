@@ -62,6 +62,14 @@ def test_refine_vertices_follows_its_params() -> None:
     assert np.array_equal(r[:, :2], thin(cand, 40)[:, :2])
     # count control by the flow alone (no decoded count): nothing to thin, still snapped
     assert len(refine_vertices(cand, 40, pts, full, False)) == len(cand)
+    # a slanted cloud in the cube's corner (x + z = 0.9, x and z up to 0.5): a vertex at
+    # x = 0.5 below it projects to x = 0.55; the refined vertex stays in the cube (the
+    # T-Flow rejects any other)
+    x = rng.uniform(0.4, 0.5, 300)
+    slant = np.c_[x, rng.uniform(-0.2, 0.2, 300), 0.9 - x]
+    low = np.array([[0.5, 0.0, 0.3]])
+    assert snap_to_points(low, slant)[0, 0] > 0.54
+    assert refine_vertices(low, 1, slant, full, True).max() <= 0.5
 
 
 def _open_cube() -> PolyMesh:

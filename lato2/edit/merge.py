@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
-from lato2.edit.quality import self_intersecting_faces
+from lato2.edit.quality import self_intersecting_faces, self_intersecting_mask
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
@@ -91,13 +91,29 @@ def clean_fills(
     vertices: np.ndarray, polygons: list[np.ndarray], loops: list[list[np.ndarray]]
 ) -> list[np.ndarray]:
     """The loops' fills (largest first) that leave the self-intersecting face count as it
-    was."""
+    was.
+
+    One pymeshlab pass with every fill in place first finds the fills that cut nothing:
+    those pass the one-at-a-time test whatever else is accepted, and no other fill's test
+    depends on them, so only the rest are tried one at a time. Same result as trying each,
+    with a pass per doubtful loop instead of per loop (a generated mesh has dozens)."""
+    if not loops:
+        return []
+    order = sorted(loops, key=len, reverse=True)
+    every = PolyMesh.from_polygons(vertices, [*polygons, *(t for tris in order for t in tris)])
+    hit = self_intersecting_mask(every)[len(polygons) :]
+    ends = np.cumsum([len(tris) for tris in order])
+    doubtful = [bool(hit[e - len(tris) : e].any()) for tris, e in zip(order, ends, strict=True)]
+    base = (
+        self_intersecting_faces(PolyMesh.from_polygons(vertices, polygons)) if any(doubtful) else 0
+    )
     out: list[np.ndarray] = []
-    base = self_intersecting_faces(PolyMesh.from_polygons(vertices, polygons))
-    for tris in sorted(loops, key=len, reverse=True):
-        mesh = PolyMesh.from_polygons(vertices, [*polygons, *out, *tris])
-        if self_intersecting_faces(mesh) <= base:
-            out += tris
+    for tris, doubt in zip(order, doubtful, strict=True):
+        if doubt:
+            mesh = PolyMesh.from_polygons(vertices, [*polygons, *out, *tris])
+            if self_intersecting_faces(mesh) > base:
+                continue
+        out += tris
     return out
 
 

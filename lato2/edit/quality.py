@@ -25,16 +25,23 @@ def stretched_faces(mesh: PolyMesh, unit: float, factor: float = STRETCH) -> int
 def self_intersecting_faces(mesh: PolyMesh) -> int:
     """Polygons with a fan triangle that pymeshlab's
     ``compute_selection_by_self_intersections_per_face`` selects."""
+    return int(self_intersecting_mask(mesh).sum())
+
+
+def self_intersecting_mask(mesh: PolyMesh) -> np.ndarray:
+    """``[F]`` bool, per polygon in order: the polygons `self_intersecting_faces` counts."""
     import pymeshlab
 
     tris, poly = mesh.triangulate()
+    out = np.zeros(mesh.num_faces, bool)
     if not len(tris):
-        return 0
+        return out
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=tris.astype(np.int32)))
     ms.compute_selection_by_self_intersections_per_face()
     hit = np.asarray(ms.current_mesh().face_selection_array(), bool)
-    return int(np.unique(poly[hit]).size)
+    out[poly[hit]] = True
+    return out
 
 
 def boundary_edges(mesh: PolyMesh) -> np.ndarray:

@@ -11,7 +11,8 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
   sampling (`thin`) keeps N of them, spread over what the V-Flow chose. k = 1 is the paper's
   path (the N most probable).
 - ``snap``: every vertex moves onto the plane fitted to its nearest condition points
-  (`snap_to_points`): the condition cloud is the surface that the mesh must lie on.
+  (`snap_to_points`): the condition cloud is the surface that the mesh must lie on. The
+  result is clipped to the cube, the frame of the flows.
 - ``close_holes``: boundary loops of at most ``max_hole_edges`` edges are closed with
   minimum-area triangles (`lato2.topology.close`), each kept only if it adds no
   self-intersecting face (`lato2.edit.merge.clean_fills`, the rule that editing uses).
@@ -68,7 +69,11 @@ def refine_vertices(
     """The V-VAE's decoded ``candidates`` made into the T-Flow's input: thinned to ``n``
     (when ``thin_count``: count control at decoding) and snapped onto ``points``."""
     v = thin(candidates, n) if thin_count and cfg.vertex_oversample > 1 else candidates
-    return snap_to_points(v, points, cfg.snap_neighbours) if cfg.snap else np.asarray(v)
+    if not cfg.snap:
+        return np.asarray(v)
+    # a plane fitted near the cube's faces can carry a vertex just past them (0.5001 on
+    # a dev mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
+    return np.clip(snap_to_points(v, points, cfg.snap_neighbours), -0.5, 0.5)
 
 
 def close_surface(mesh: PolyMesh, cfg: GenerateConfig) -> PolyMesh:

@@ -42,7 +42,7 @@ GALLERY_FILE = "gallery.png"
 log = logging.getLogger(__name__)
 
 
-def chosen_meshes(store: SampleStore, split: str, max_meshes: int) -> list[int]:
+def chosen_meshes(store: SampleStore, split: str | None, max_meshes: int) -> list[int]:
     """The split's meshes the stages use: real ones first, then synthetic, in store order,
     the first ``max_meshes`` (0: all)."""
     idx = store.split_indices(split)
@@ -62,13 +62,14 @@ def eval_generate(
     meshes_dir: str | Path | None = None,
     gallery: str | Path | None = None,
 ) -> dict[str, Any]:
-    """Generate every mesh of ``split`` (default ``generate.split``) at N = scale x its count,
-    score it and the Poisson anchor; the summary goes to ``out``."""
+    """Generate every mesh of ``split`` (default ``generate.split``; "all": every mesh of the
+    store, e.g. a held-out store) at N = scale x its count, score it and the Poisson anchor;
+    the summary goes to ``out``."""
     store, models = open_store(store_path), load_models(models_dir)
     split = params.generate.split if split is None else split
     sampler = sampler or sampler_of(params)
     records = []
-    idx = chosen_meshes(store, split, params.generate.max_meshes)
+    idx = chosen_meshes(store, None if split == "all" else split, params.generate.max_meshes)
     with torch_threads(params.generate.num_threads), progress(len(idx), desc="generate") as bar:
         for i in idx:
             r = evaluate_mesh(models, store, i, params, sampler, scale)
