@@ -48,7 +48,8 @@ def sample_topology(
     tvae: TVAE | None = None,
     hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Tensor:
-    """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5].
+    """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5], with
+    the last step's pair weights for a sketch-parametrised flow (`TopologySample`).
 
     ``occupancy``: the structure's cells ``[C,3]`` at ``cg_res``; None uses the null token
     (no geometric context). `structure_of` gives the cells of the vertex set itself.
