@@ -60,6 +60,10 @@ tvae:
 # T-Flow: the paper gives no sizes; width/heads/depth follow TRELLIS's large flow
 # transformer, d_z = 16 is the paper's T-VAE latent, c_g a 64^3 occupancy to 16^3 tokens.
 tflow:
+  # the paper's velocity output; the CPU default's sketch parametrisation needs the T-VAE's
+  # offset sketch, which this profile turns off (train-tflow refused the profile without this)
+  parametrisation: velocity
+  face_weak_prob: null  # the T-VAE's own edge probabilities reach face recovery
   bins: 1024
   fourier_width: 768
   width: 1024
@@ -94,3 +98,8 @@ vflow:
 # default also ranks the V-VAE's voxels, `generate.count_control: decode`).
 generate:
   count_control: flow
+  # the paper's path: the V-VAE's own vertices, no thinning, snapping or hole closing
+  # (lato2/generate/refine.py is the CPU default's fix for a V-Flow that places no vertex)
+  vertex_oversample: 1
+  snap: false
+  close_holes: false

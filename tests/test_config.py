@@ -130,3 +130,18 @@ def test_paper_profile_and_the_config_paper_sizes_agree() -> None:
     for section, sizes in sections:
         merged = getattr(p, section)  # nothing of the CPU scale leaks through the overlay
         assert {k: getattr(merged, k) for k in sizes} == sizes, section
+
+
+def test_paper_profile_flows_fit_its_vaes() -> None:
+    """The overlay once left params.yaml's CPU sketch T-Flow on a T-VAE without the offset
+    sketch, which `train-tflow` refuses; and the paper's generation path has no refinement."""
+    _, p = apply_profile(ROOT / "params.yaml", ROOT / "profiles" / "paper.yaml")
+    assert p.tflow.parametrisation == "velocity" and p.tflow.face_weak_prob is None
+    assert p.tflow.parametrisation != "sketch" or p.tvae.offset_sketch
+    g = p.generate
+    assert (g.count_control, g.vertex_oversample, g.snap, g.close_holes) == (
+        "flow",
+        1,
+        False,
+        False,
+    )

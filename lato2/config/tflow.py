@@ -126,4 +126,8 @@ PAPER_SIZES: dict[str, object] = dict(
     cg_res=64,
     cg_channels=128,
     cg_tokens_res=16,
+    # the paper's output, stated so that params.yaml's CPU sketch does not leak through the
+    # profile's overlay (the sketch needs the T-VAE's offset sketch, off in the paper profile)
+    parametrisation="velocity",
+    face_weak_prob=None,
 )
