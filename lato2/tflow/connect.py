@@ -17,6 +17,7 @@ from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
+from lato2.sparse.tensor import find_keys
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, TopologySample, sample_topology, structure_of
 from lato2.topology.faces import recover_faces
@@ -63,16 +64,13 @@ def flow_probs(pred: PairScores, sample: TopologySample) -> PairScores:
     pairs count as weak edges (`face_config`): they close triangles but split no quad."""
     if sample.pair_edges is None or sample.pair_probs is None or not len(pred.edges):
         return pred
-    e = pred.edges.cpu().numpy()
-    n = int(max(e.max(), sample.pair_edges.max(initial=0))) + 1
-    keys = sample.pair_edges[:, 0] * n + sample.pair_edges[:, 1]  # sorted (unique's order)
-    want = e[:, 0] * n + e[:, 1]
-    at = np.clip(np.searchsorted(keys, want), 0, max(len(keys) - 1, 0))
-    found = keys[at] == want if len(keys) else np.zeros(len(want), bool)
-    probs = pred.probs.cpu().numpy().copy()
-    probs[found] = sample.pair_probs[at[found]]
-    p = torch.as_tensor(probs, dtype=pred.probs.dtype, device=pred.probs.device)
-    return PairScores(pred.edges, p, pred.num_scored, pred.recall)
+    e = pred.edges.cpu()
+    pairs = torch.as_tensor(sample.pair_edges, dtype=torch.int64)
+    n = int(max(int(e.max()), int(pairs.max()) if len(pairs) else 0)) + 1
+    at, found = find_keys(pairs[:, 0] * n + pairs[:, 1], e[:, 0] * n + e[:, 1])  # sorted keys
+    probs = pred.probs.cpu().clone()
+    probs[found] = torch.as_tensor(sample.pair_probs, dtype=probs.dtype)[at[found]]
+    return PairScores(pred.edges, probs.to(pred.probs.device), pred.num_scored, pred.recall)
 
 
 def face_config(params: Params, tflow: TFlow) -> TopoConfig:

@@ -16,6 +16,7 @@ from torch import Tensor
 from lato2.data.latent_stats import STATS_FILE, LatentStats
 from lato2.flow import generator_for, noise_like, sample
 from lato2.flow.sampler import Inpaint
+from lato2.sparse.pool import segment_reduce
 from lato2.tflow.basis import LatentBasis, basis_args, latent_basis, neighbour_labels
 from lato2.tflow.model import FlowOutput, TFlow
 from lato2.tflow.occupancy import occupancy_grid, voxelize_vertices
@@ -123,9 +124,7 @@ def _undirected(nbr: Tensor, ok: Tensor, w: Tensor) -> tuple[np.ndarray, np.ndar
     j, p = nbr[ok], w[ok].float()
     key = torch.minimum(i, j) * n + torch.maximum(i, j)
     uniq, inv = torch.unique(key, return_inverse=True)
-    best = torch.zeros(len(uniq), dtype=p.dtype, device=p.device).scatter_reduce(
-        0, inv, p, reduce="amax", include_self=False
-    )
+    best = segment_reduce(p[:, None], inv, len(uniq), "max")[:, 0]
     u = uniq.cpu().numpy()
     return np.stack([u // n, u % n], 1), best.cpu().numpy()
 
