@@ -335,6 +335,8 @@ generate:
   snap_neighbours: 8
   close_holes: true
   max_hole_edges: 256
+  fill_unit: triangle  # keep each fill triangle that cuts nothing (or: loop, all or none)
+  drop_self_intersecting: true  # drop the generated faces that cut another, then close
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
 edit:
@@ -342,3 +344,5 @@ edit:
   rings: 1
   close_holes: true
   max_hole_edges: 256
+  fill_unit: triangle
+  drop_self_intersecting: true  # the regenerated faces only; input faces are kept

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections import Counter
 
 import numpy as np
+import pytest
 
 from lato2.topology.close import boundary_loops, close_holes, fill_loop
 
@@ -121,3 +122,114 @@ def test_a_fill_that_would_cut_through_a_face_is_refused() -> None:
     v, faces, region = _frame_with_hole(10.0)  # the spike is far away
     loops = close_holes(v, faces, region)
     assert len(clean_fills(v, faces, loops)) == 2
+
+
+def test_boundary_loops_survive_faces_wound_against_their_neighbours() -> None:
+    # a generated mesh is not wound consistently everywhere; a walk along half-edges stops
+    # where two neighbours disagree, so the rims must be found along undirected edges
+    v, faces = _tube(3)
+    faces[0] = faces[0][::-1].copy()  # a rim face wound against the others
+    faces[13] = faces[13][::-1].copy()  # and one at the other rim
+    loops = boundary_loops(faces)
+    assert {frozenset(lp.tolist()) for lp in loops} == {
+        frozenset(range(12)),
+        frozenset(range(24, 36)),
+    }
+    for lp in loops:  # each walked as most of its edges' faces wind them: 11 of 12 agree
+        he = {(a, b) for f in faces for a, b in zip(f, np.roll(f, -1), strict=True)}
+        agree = sum((a, b) in he for a, b in zip(lp, np.roll(lp, -1), strict=True))
+        assert agree == 11
+
+
+def test_boundary_loops_split_where_two_holes_touch() -> None:
+    # two triangles that meet at vertex 0 only: their boundary is a figure eight, which
+    # comes out as two simple loops
+    faces = [np.array([0, 1, 2]), np.array([0, 3, 4])]
+    loops = boundary_loops(faces)
+    assert sorted(sorted(lp.tolist()) for lp in loops) == [[0, 1, 2], [0, 3, 4]]
+    assert all(len(set(lp.tolist())) == len(lp) for lp in loops)  # simple loops
+
+
+def test_fill_loop_never_reuses_an_edge_of_the_mesh() -> None:
+    # a bent quad: whichever diagonal the minimum-area fill takes, once that pair is an edge
+    # of the mesh already the fill must take the other one
+    v = np.array([[0, 0, 0], [1, 0, 0.5], [2, 0, 0], [1, 1, 0]], float)
+    loop = np.array([0, 1, 2, 3])
+    free = fill_loop(v, loop)
+    diag = {
+        tuple(sorted(set(t.tolist()) & set(u.tolist()))) for t in free for u in free if t is not u
+    }
+    (used,) = diag
+    other = (1, 3) if used == (0, 2) else (0, 2)
+    taken = np.array([used[0] * len(v) + used[1]], np.int64)
+    tris = fill_loop(v, loop, taken=taken)
+    assert len(tris) == 2
+    shared = set(tris[0].tolist()) & set(tris[1].tolist())
+    assert tuple(sorted(shared)) == other
+
+
+def _slot_with_spike(spike_x: float) -> tuple[np.ndarray, list, np.ndarray]:
+    """A 5x3 grid of quads without the three middle quads (a slot, an 8-edge hole), and a
+    thin triangle through the plane at (``spike_x``, 1.5)."""
+    g = np.array([[x, y, 0.0] for y in range(4) for x in range(6)])
+    faces = [
+        np.array([6 * y + x, 6 * y + x + 1, 6 * y + x + 7, 6 * y + x + 6])
+        for y in range(3)
+        for x in range(5)
+        if not (y == 1 and 1 <= x <= 3)
+    ]
+    c = spike_x
+    spike = np.array([[c, 1.45, -1.0], [c + 0.1, 1.45, 1.0], [c, 1.55, 1.0]])
+    faces.append(np.array([24, 25, 26]))
+    region = np.zeros(24 + 3, bool)
+    region[[7, 8, 9, 10, 13, 14, 15, 16]] = True
+    return np.concatenate([g, spike]), faces, region
+
+
+def test_triangle_unit_keeps_the_part_of_a_fill_that_cuts_nothing() -> None:
+    from lato2.edit.merge import clean_fills
+    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.mesh.polymesh import PolyMesh
+
+    v, faces, region = _slot_with_spike(1.2)  # the spike pierces the slot's left end
+    loops = close_holes(v, faces, region)
+    assert [len(t) for t in loops] == [6]
+    assert clean_fills(v, faces, loops, "loop") == []  # the whole fill or nothing: nothing
+    kept = clean_fills(v, faces, loops, "triangle")
+    assert 0 < len(kept) < 6
+    before, after = PolyMesh.from_polygons(v, faces), PolyMesh.from_polygons(v, faces + kept)
+    assert self_intersecting_faces(after) == self_intersecting_faces(before)
+    assert len(boundary_edges(after)) < len(boundary_edges(before))
+    assert max(_edge_uses(faces + kept).values()) == 2
+    v, faces, region = _slot_with_spike(20.0)  # far away: both units fill the whole slot
+    loops = close_holes(v, faces, region)
+    assert len(clean_fills(v, faces, loops, "triangle")) == len(clean_fills(v, faces, loops)) == 6
+
+
+def test_prune_fills_drops_a_triangle_that_would_add_boundary() -> None:
+    from lato2.edit.merge import clean_fills, prune_fills
+
+    v, faces, _ = _slot_with_spike(20.0)
+    air = np.array([[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]])
+    v = np.concatenate([v, air])
+    floating = np.array([0, 27, 28])  # touches the mesh at one vertex, two free edges
+    assert prune_fills(v, faces, [floating]) == []
+    with pytest.raises(ValueError, match="fill unit"):
+        clean_fills(v, faces, [[floating]], "face")
+
+
+def test_repair_drops_crossing_new_faces_but_never_kept_ones() -> None:
+    from lato2.edit.merge import repair
+
+    v, faces, region = _slot_with_spike(4.5)  # the spike pierces the quad at x 4-5, y 1-2
+    grid, spike = faces[:-1], faces[-1]
+    # the spike generated: it is dropped; the slot (away from it) is filled whole
+    new, fill = repair(v, grid, [spike], region, None, 256)
+    assert new == [] and len(fill) == 6
+    new, fill = repair(v, grid, [spike], region, None, 256, drop_self_intersecting=False)
+    assert len(new) == 1 and len(fill) == 6
+    # the spike kept and the quad it cuts generated: the quad goes, the spike stays
+    quad = next(k for k, f in enumerate(grid) if sorted(f.tolist()) == [10, 11, 16, 17])
+    kept = [f for k, f in enumerate(grid) if k != quad] + [spike]
+    new, _ = repair(v, kept, [grid[quad]], region, None, 256)
+    assert new == []

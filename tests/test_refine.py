@@ -89,3 +89,20 @@ def test_close_surface_fills_a_short_hole_and_keeps_the_rest() -> None:
     assert closed.num_faces == cube.num_faces + 2  # the missing quad as two triangles
     assert close_surface(cube, GenerateConfig(close_holes=False)) is cube
     assert close_surface(cube, GenerateConfig(max_hole_edges=3)) is cube  # loop of 4: left open
+
+
+def test_close_surface_drops_generated_faces_that_cut_the_surface() -> None:
+    from lato2.edit.quality import self_intersecting_faces
+
+    cube = _open_cube()
+    spike = np.array([[0.0, 0.0, -0.9], [0.1, 0.0, 0.1], [0.0, 0.1, 0.1]])  # through z = -0.5
+    v = np.concatenate([cube.vertices, spike])
+    pierced = PolyMesh.from_polygons(v, [*cube.polygons(), np.array([8, 9, 10])])
+    assert self_intersecting_faces(pierced) == 2  # the spike and the bottom quad
+    closed = close_surface(pierced, GenerateConfig())
+    assert self_intersecting_faces(closed) == 0
+    # the spike is gone, the quad it cut is a hole that the closing fills again
+    assert not any(p.max() >= 8 for p in closed.polygons())
+    assert boundary_edge_share(closed) == 0.0
+    kept = close_surface(pierced, GenerateConfig(drop_self_intersecting=False))
+    assert any(p.max() >= 8 for p in kept.polygons())  # with the flag off, it stays

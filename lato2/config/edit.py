@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from lato2.config.base import Section
@@ -17,3 +19,9 @@ class EditConfig(Section):
     # (lato2.topology.close); loops longer than max_hole_edges stay open
     close_holes: bool = True
     max_hole_edges: int = Field(256, ge=3)
+    # a fill is kept per "loop" (all of its triangles or none) or per "triangle" (every one
+    # that cuts nothing; lato2.edit.merge.clean_fills)
+    fill_unit: Literal["loop", "triangle"] = "triangle"
+    # before the closing, drop the regenerated faces that cut another face (the input faces
+    # are never dropped); their hole is then closed like any other (lato2.edit.merge.repair)
+    drop_self_intersecting: bool = True

@@ -33,6 +33,8 @@ class GenerateConfig(Section):
     snap_neighbours: int = Field(8, ge=3, le=64)
     close_holes: bool = True
     max_hole_edges: int = Field(256, ge=3)
+    fill_unit: Literal["loop", "triangle"] = "triangle"  # as edit.fill_unit
+    drop_self_intersecting: bool = True  # as edit.drop_self_intersecting, for every face
 
     @model_validator(mode="after")
     def _scales(self) -> GenerateConfig:

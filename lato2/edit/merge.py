@@ -87,18 +87,31 @@ def add_faces(
     return out
 
 
-def clean_fills(
-    vertices: np.ndarray, polygons: list[np.ndarray], loops: list[list[np.ndarray]]
-) -> list[np.ndarray]:
-    """The loops' fills (largest first) that leave the self-intersecting face count as it
-    was.
+FILL_UNITS = ("loop", "triangle")
 
-    One pymeshlab pass with every fill in place first finds the fills that cut nothing:
-    those pass the one-at-a-time test whatever else is accepted, and no other fill's test
-    depends on them, so only the rest are tried one at a time. Same result as trying each,
-    with a pass per doubtful loop instead of per loop (a generated mesh has dozens)."""
+
+def clean_fills(
+    vertices: np.ndarray,
+    polygons: list[np.ndarray],
+    loops: list[list[np.ndarray]],
+    unit: str = "loop",
+) -> list[np.ndarray]:
+    """The loops' fill triangles that leave the self-intersecting face count as it was.
+
+    ``unit="loop"`` takes or refuses each loop's fill whole (largest loop first): a hole
+    stays a hole or is closed. ``unit="triangle"`` keeps every triangle that cuts nothing
+    (`prune_fills`): a long seam or gap whose minimum-area fill cuts the surface in one
+    place still gets the rest of its band, which is what lowers the boundary edges of
+    stitched seams and generated surfaces."""
+    if unit not in FILL_UNITS:
+        raise ValueError(f"fill unit must be one of {', '.join(FILL_UNITS)}, got {unit!r}")
     if not loops:
         return []
+    if unit == "triangle":
+        return prune_fills(vertices, polygons, [t for tris in loops for t in tris])
+    # One pymeshlab pass with every fill in place first finds the fills that cut nothing:
+    # those pass the one-at-a-time test whatever else is accepted, and no other fill's test
+    # depends on them, so only the rest are tried one at a time.
     order = sorted(loops, key=len, reverse=True)
     every = PolyMesh.from_polygons(vertices, [*polygons, *(t for tris in order for t in tris)])
     hit = self_intersecting_mask(every)[len(polygons) :]
@@ -115,6 +128,53 @@ def clean_fills(
                 continue
         out += tris
     return out
+
+
+def prune_fills(
+    vertices: np.ndarray, polygons: list[np.ndarray], tris: list[np.ndarray]
+) -> list[np.ndarray]:
+    """Of the fill triangles ``tris``, those left when, repeatedly, every triangle is dropped
+    that pymeshlab finds self-intersecting with everything in place, that puts an edge in a
+    third face, or that has two or more free edges (it would add more boundary edges than
+    it closes). Dropping only removes intersections, so the end has no fill triangle that
+    cuts anything and the original faces are hit as before; one pass per round."""
+    n, k = len(vertices), len(polygons)
+    tris = list(tris)
+    while tris:
+        mesh = PolyMesh.from_polygons(vertices, [*polygons, *tris])
+        bad = self_intersecting_mask(mesh)[k:]
+        he = np.sort(mesh.half_edges(), axis=1)
+        key = he[:, 0] * n + he[:, 1]
+        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+        use = counts[inv][mesh.face_offsets[k] :].reshape(-1, 3)  # the triangles' edges
+        bad |= (use > 2).any(1) | ((use == 1).sum(1) >= 2)
+        if not bad.any():
+            return tris
+        tris = [t for t, b in zip(tris, bad, strict=True) if not b]
+    return []
+
+
+def repair(
+    vertices: np.ndarray,
+    kept: list[np.ndarray],
+    new: list[np.ndarray],
+    region: np.ndarray,
+    parts: np.ndarray | None,
+    max_hole_edges: int,
+    fill_unit: str = "triangle",
+    drop_self_intersecting: bool = True,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
+    (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
+    the new faces that cut any face are dropped (two generated faces that cross are both
+    wrong at least in part, and their place is a hole like any other); then the boundary
+    loops that touch ``region`` are closed (`close_holes`, across ``parts``) and cleaned
+    (`clean_fills`). Editing and generation both end with it."""
+    if drop_self_intersecting and new:
+        hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
+        new = [p for p, h in zip(new, hit, strict=True) if not h]
+    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges)
+    return new, clean_fills(vertices, [*kept, *new], loops, fill_unit)
 
 
 def regenerate(
@@ -151,9 +211,12 @@ def regenerate(
     cand = recover_faces(x, edges, probs[first], topo.max_face_sides, topo)
     new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
     fill: list[np.ndarray] = []
-    if params.edit.close_holes:
-        loops = close_holes(v, [*kept, *new], junction, parts, params.edit.max_hole_edges)
-        fill = clean_fills(v, [*kept, *new], loops)
+    cfg = params.edit
+    if cfg.close_holes:
+        new, fill = repair(
+            v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
+            cfg.drop_self_intersecting,
+        )  # fmt: skip
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]

@@ -28,9 +28,8 @@ import torch
 from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
-from lato2.edit.merge import clean_fills
+from lato2.edit.merge import repair
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.close import close_holes
 from lato2.vflow.condition import farthest_points
 
 
@@ -82,6 +81,10 @@ def close_surface(mesh: PolyMesh, cfg: GenerateConfig) -> PolyMesh:
     if not cfg.close_holes or not mesh.num_faces:
         return mesh
     v, polys = mesh.vertices, [np.asarray(p, np.int64) for p in mesh.polygons()]
-    loops = close_holes(v, polys, np.ones(len(v), bool), None, cfg.max_hole_edges)
-    fill = clean_fills(v, polys, loops)
-    return PolyMesh.from_polygons(v, [*polys, *fill]) if fill else mesh
+    every = np.ones(len(v), bool)
+    new, fill = repair(
+        v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting
+    )
+    if not fill and len(new) == len(polys):
+        return mesh
+    return PolyMesh.from_polygons(v, [*new, *fill])

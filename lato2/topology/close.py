@@ -7,7 +7,8 @@ transition stays open. This is the classical repair that a user would otherwise 
 afterwards; `lato2.edit` runs it only on loops that touch the edited vertices, and reports
 its faces apart from the T-Flow's.
 
-- `boundary_loops`: the oriented loops of half-edges that no other face shares.
+- `boundary_loops`: the simple loops of edges that one face only has, wound as most of
+  their faces wind them.
 - `bridge_loops`: two loops of different parts (the halves of a cut, facing each other) are
   joined at their closest vertex pair into one loop, which a triangulation then closes into
   a band instead of capping each half.
@@ -25,9 +26,17 @@ import numpy as np
 
 
 def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
-    """Loops of boundary half-edges ``a -> b`` (as each polygon winds them; an edge used by
-    one polygon only), each as its vertex sequence. A vertex where several loops meet is
-    left through its first unused outgoing half-edge."""
+    """The simple loops of boundary edges (an edge of one polygon only), each as its vertex
+    sequence, walked the way most of its edges' polygons wind them.
+
+    The walk follows undirected edges: a generated mesh is not wound consistently
+    everywhere (its parts that meet at a vertex only get an orientation by their normals),
+    and a walk along half-edges stops wherever two neighbouring faces disagree; on 37
+    generated dev surfaces two thirds of the boundary edges were on no loop that way. Every
+    vertex has an even number of boundary edges (each face at a vertex brings two of its
+    edges), so the edges split into closed walks; a walk that comes back to a vertex it has
+    passed (a vertex where loops touch) gives that sub-loop off at once, so every loop is
+    simple. At such a vertex the edge leaving along the winding is taken first."""
     count: dict[tuple[int, int], int] = defaultdict(int)
     half = []
     for p in polygons:
@@ -35,20 +44,46 @@ def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
         for a, b in zip(p.tolist(), np.roll(p, -1).tolist(), strict=True):
             count[(min(a, b), max(a, b))] += 1
             half.append((a, b))
-    out: dict[int, list[int]] = defaultdict(list)
-    for a, b in half:
-        if count[(min(a, b), max(a, b))] == 1:
-            out[a].append(b)
+    edges = [(a, b) for a, b in half if a != b and count[(min(a, b), max(a, b))] == 1]
+    at: dict[int, list[int]] = defaultdict(list)  # vertex -> its boundary edges, leaving first
+    for k, (a, b) in enumerate(edges):
+        at[a].insert(0, k)
+        at[b].append(k)
+    used = [False] * len(edges)
     loops = []
-    for start in sorted(out):
-        while out[start]:
-            loop, v = [start], out[start].pop(0)
-            while v != start and out[v]:
-                loop.append(v)
-                v = out[v].pop(0)
-            if v == start and len(loop) >= 3:
-                loops.append(np.asarray(loop, np.int64))
+    for k0, (a0, b0) in enumerate(edges):
+        if used[k0]:
+            continue
+        used[k0] = True
+        path, pos, v = [a0], {a0: 0}, b0
+        while True:
+            if v in pos:  # a loop closed: give it off, go on from v
+                p = pos[v]
+                if len(path) - p >= 3:
+                    loops.append(_wind(path[p:], edges))
+                for u in path[p + 1 :]:
+                    del pos[u]
+                del path[p + 1 :]
+            else:
+                pos[v] = len(path)
+                path.append(v)
+            nxt = next((k for k in at[v] if not used[k]), None)
+            if nxt is None:
+                break
+            used[nxt] = True
+            a, b = edges[nxt]
+            v = b if a == v else a
     return loops
+
+
+def _wind(loop: list[int], edges: list[tuple[int, int]]) -> np.ndarray:
+    """``loop`` as an array, reversed when more of its edges run against their polygon's
+    winding than along it."""
+    along = set(edges)
+    nxt = loop[1:] + loop[:1]
+    agree = sum((a, b) in along for a, b in zip(loop, nxt, strict=True))
+    out = np.asarray(loop, np.int64)
+    return out if 2 * agree >= len(loop) else out[::-1].copy()
 
 
 def bridge_loops(vertices: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -67,46 +102,68 @@ def _area(x: np.ndarray, i: np.ndarray, k: np.ndarray, j: np.ndarray) -> np.ndar
 
 
 def fill_loop(
-    vertices: np.ndarray, loop: np.ndarray, labels: np.ndarray | None = None
+    vertices: np.ndarray,
+    loop: np.ndarray,
+    labels: np.ndarray | None = None,
+    taken: np.ndarray | None = None,
 ) -> list[np.ndarray]:
     """Minimum-area triangles ``[3]`` over the polygon ``loop`` (vertex indices), wound
     against it; zero-area triangles (at a bridge's repeated vertex) are dropped.
 
-    ``labels`` (one per loop vertex: the input, or moved/unmoved) first restrict the
-    diagonals to pairs of different labels, which makes a band between the two sides (a
-    zipper) rather than caps over each side: a cap has less area than a band, so area
-    alone would choose it. When no such triangulation exists (three or more runs of
-    labels), the unrestricted one is taken."""
+    ``taken``: the mesh's edges as sorted keys ``min * V + max`` (`edge_keys`); no diagonal
+    may be one (it would put that edge in a third face). ``labels`` (one per loop vertex:
+    the input, or moved/unmoved) first restrict the diagonals to pairs of different labels,
+    which makes a band between the two sides (a zipper) rather than caps over each side: a
+    cap has less area than a band, so area alone would choose it. When no such
+    triangulation exists (three or more runs of labels), the unrestricted one is taken."""
     loop = np.asarray(loop, np.int64)
     if len(loop) < 3:
         return []
     x = np.asarray(vertices, np.float64)[loop]
+    n = len(loop)
+    allowed = np.ones((n, n), bool)
+    if taken is not None and len(taken):
+        key = np.minimum.outer(loop, loop) * len(vertices) + np.maximum.outer(loop, loop)
+        at = np.clip(np.searchsorted(taken, key), 0, len(taken) - 1)
+        allowed &= taken[at] != key
     if labels is not None:
-        tris = _triangulate(x, loop, np.asarray(labels))
+        labels = np.asarray(labels)
+        cross = allowed & (labels[:, None] != labels[None, :])
+        tris = _triangulate(x, loop, cross)
         if tris is not None:
             return tris
-    return _triangulate(x, loop, None) or []
+    return _triangulate(x, loop, allowed) or []
 
 
-def _triangulate(x: np.ndarray, loop: np.ndarray, labels: np.ndarray | None) -> list | None:
-    """The DP of `fill_loop`; None when ``labels`` leave no triangulation."""
+def edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
+    """The polygons' undirected edges as sorted unique keys ``min * V + max``."""
+    if not len(polygons):
+        return np.zeros(0, np.int64)
+    p = [np.asarray(q, np.int64) for q in polygons]
+    e = np.concatenate([np.stack([q, np.roll(q, -1)], 1) for q in p])
+    return np.unique(e.min(1) * num_vertices + e.max(1))
+
+
+def _triangulate(x: np.ndarray, loop: np.ndarray, allowed: np.ndarray) -> list | None:
+    """The DP of `fill_loop` over the diagonals that ``allowed [n,n]`` permits (the closing
+    edge 0 - n-1 is the loop's own); None when they leave no triangulation. One vectorised
+    step per diagonal length: O(n^3) work, O(n) Python steps."""
     n = len(loop)
     cost = np.zeros((n, n))
     split = np.zeros((n, n), np.int64)
     for gap in range(2, n):
         i = np.arange(n - gap)
         j = i + gap
-        best = np.full(len(i), np.inf)
-        arg = np.zeros(len(i), np.int64)
-        for off in range(1, gap):
-            k = i + off
-            c = cost[i, k] + cost[k, j] + _area(x, i, k, j)
-            take = c < best
-            best[take], arg[take] = c[take], k[take]
-        if labels is not None:  # a diagonal (not the closing edge 0 - n-1) across labels only
-            same = (labels[i] == labels[j]) & ~((i == 0) & (j == n - 1))
-            best[same] = np.inf
-        cost[i, j], split[i, j] = best, arg
+        k = i[:, None] + np.arange(1, gap)[None, :]  # [m, gap-1] the apex of each triangle
+        c = cost[i[:, None], k] + cost[k, j[:, None]]
+        c = c + _area(
+            x, np.broadcast_to(i[:, None], k.shape), k, np.broadcast_to(j[:, None], k.shape)
+        )
+        arg = np.argmin(c, axis=1)
+        best = c[np.arange(len(i)), arg]
+        ok = allowed[i, j] | ((i == 0) & (j == n - 1))
+        cost[i, j] = np.where(ok, best, np.inf)
+        split[i, j] = k[np.arange(len(i)), arg]
     if not np.isfinite(cost[0, n - 1]):
         return None
     tris, stack = [], [(0, n - 1)]
@@ -143,8 +200,9 @@ def close_holes(
     if parts is not None:
         parts = np.asarray(parts)
         loops = _bridge_parts(v, loops, parts)
+    taken = edge_keys(polygons, len(v))
     fills = [
-        fill_loop(v, lp, None if parts is None else parts[lp])
+        fill_loop(v, lp, None if parts is None else parts[lp], taken)
         for lp in loops
         if len(lp) <= max_loop
     ]
