@@ -346,3 +346,4 @@ edit:
   max_hole_edges: 256
   fill_unit: triangle
   drop_self_intersecting: true  # the regenerated faces only; input faces are kept
+  bridge: false  # join the loops of two inputs into one band before filling

@@ -88,9 +88,23 @@ def test_close_holes_fills_a_missing_face() -> None:
     region = np.zeros(len(v), bool)
     region[missing] = True
     (new,) = close_holes(v, faces, region)
-    assert len(new) == 2
-    assert set(np.concatenate(new).tolist()) == set(missing.tolist())
+    assert len(new) == 1  # among quads, the missing face comes back as one quad
+    assert sorted(new[0].tolist()) == sorted(missing.tolist())
     assert max(_edge_uses(faces + new).values()) == 2
+    (tris,) = close_holes(v, faces, region, quads=False)  # or as two triangles
+    assert len(tris) == 2 and set(np.concatenate(tris).tolist()) == set(missing.tolist())
+
+
+def test_a_four_edge_hole_among_triangles_gets_two_triangles() -> None:
+    v, faces = _tube(4)
+    tri = []
+    for f in faces:  # the tube's quads split into triangles, but one left out whole
+        tri += [f[[0, 1, 2]], f[[0, 2, 3]]]
+    missing = tri.pop(2 * 17 + 1), tri.pop(2 * 17)
+    region = np.zeros(len(v), bool)
+    region[np.concatenate(missing)] = True
+    (new,) = close_holes(v, tri, region)
+    assert len(new) == 2 and all(len(t) == 3 for t in new)
 
 
 def _frame_with_hole(pierce_at: float) -> tuple[np.ndarray, list, np.ndarray]:
@@ -117,11 +131,12 @@ def test_a_fill_that_would_cut_through_a_face_is_refused() -> None:
 
     v, faces, region = _frame_with_hole(1.5)  # the spike goes through the hole
     loops = close_holes(v, faces, region)
-    assert [len(t) for t in loops] == [2]
+    assert [len(t) for t in loops] == [1]  # the missing quad
     assert clean_fills(v, faces, loops) == []
+    assert clean_fills(v, faces, loops, "triangle") == []
     v, faces, region = _frame_with_hole(10.0)  # the spike is far away
     loops = close_holes(v, faces, region)
-    assert len(clean_fills(v, faces, loops)) == 2
+    assert len(clean_fills(v, faces, loops)) == 1
 
 
 def test_boundary_loops_survive_faces_wound_against_their_neighbours() -> None:
@@ -214,6 +229,7 @@ def test_prune_fills_drops_a_triangle_that_would_add_boundary() -> None:
     v = np.concatenate([v, air])
     floating = np.array([0, 27, 28])  # touches the mesh at one vertex, two free edges
     assert prune_fills(v, faces, [floating]) == []
+    assert prune_fills(v, [], [floating]) == []  # nothing to attach to
     with pytest.raises(ValueError, match="fill unit"):
         clean_fills(v, faces, [[floating]], "face")
 

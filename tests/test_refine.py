@@ -86,7 +86,7 @@ def test_close_surface_fills_a_short_hole_and_keeps_the_rest() -> None:
     assert np.array_equal(closed.vertices, cube.vertices)
     old = {tuple(p) for p in cube.polygons()}
     assert old <= {tuple(p) for p in closed.polygons()}
-    assert closed.num_faces == cube.num_faces + 2  # the missing quad as two triangles
+    assert closed.num_faces == cube.num_faces + 1  # the missing quad, as a quad
     assert close_surface(cube, GenerateConfig(close_holes=False)) is cube
     assert close_surface(cube, GenerateConfig(max_hole_edges=3)) is cube  # loop of 4: left open
 

@@ -25,3 +25,7 @@ class EditConfig(Section):
     # before the closing, drop the regenerated faces that cut another face (the input faces
     # are never dropped); their hole is then closed like any other (lato2.edit.merge.repair)
     drop_self_intersecting: bool = True
+    # join a loop of one input to the nearest loop of another before filling (a band across
+    # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
+    # whose band cuts the surface (docs/experiments.md, Session 12)
+    bridge: bool = False

@@ -4,13 +4,13 @@ The kept faces are copied verbatim; the T-Flow samples the junction vertices' la
 every other vertex's latent held at that of its kept connectivity; the decoded edges that
 touch the junction, together with the kept edges, go through `recover_faces`, and of its
 polygons only those with a junction corner that leave every edge in at most two faces
-(counting the kept ones first) are added, marked new. With ``edit.close_holes`` the loops
-that are still open around the junction are then closed (`lato2.topology.close`; across
-inputs with ``parts``), and those faces are marked ``filled`` as well as new: the T-Flow's
-faces alone are too sparse at CPU scale to close a seam. A loop's fill is taken only when it
-adds no self-intersecting face (pymeshlab's test, `quality.self_intersecting_faces`): a
-minimum-area fill of a long twisted loop can cut through the surface, and a hole is the
-lesser defect.
+(counting the kept ones first) are added, marked new. With ``edit.close_holes`` the
+junction is then repaired (`repair`, which generation shares): the new faces that cut any
+other face are dropped, and the loops that are still open around the junction are closed
+(`lato2.topology.close`); those faces are marked ``filled`` as well as new: the T-Flow's
+faces alone are too sparse at CPU scale to close a seam. A fill triangle is taken only when
+it cuts nothing (pymeshlab's test, `quality.self_intersecting_mask`): a minimum-area fill of
+a long twisted loop can cut through the surface, and a hole is the lesser defect.
 """
 
 from __future__ import annotations
@@ -131,26 +131,36 @@ def clean_fills(
 
 
 def prune_fills(
-    vertices: np.ndarray, polygons: list[np.ndarray], tris: list[np.ndarray]
+    vertices: np.ndarray, polygons: list[np.ndarray], fills: list[np.ndarray]
 ) -> list[np.ndarray]:
-    """Of the fill triangles ``tris``, those left when, repeatedly, every triangle is dropped
-    that pymeshlab finds self-intersecting with everything in place, that puts an edge in a
-    third face, or that has two or more free edges (it would add more boundary edges than
-    it closes). Dropping only removes intersections, so the end has no fill triangle that
-    cuts anything and the original faces are hit as before; one pass per round."""
+    """Of the fill faces ``fills``, those left when the ones that pymeshlab finds
+    self-intersecting with everything in place are dropped, and then, repeatedly, every one
+    that puts an edge in a third face or has free edges on at least half its sides (it would
+    add as many boundary edges as it closes). Dropping only removes intersections, so one
+    pymeshlab pass settles them all: the end has no fill face that cuts anything, and the
+    original faces are hit as before. The rest is edge counting (a cascade can take many
+    rounds: a fan whose first triangle goes frees the next)."""
+    if not fills:
+        return []
     n, k = len(vertices), len(polygons)
-    tris = list(tris)
-    while tris:
-        mesh = PolyMesh.from_polygons(vertices, [*polygons, *tris])
-        bad = self_intersecting_mask(mesh)[k:]
-        he = np.sort(mesh.half_edges(), axis=1)
+    mesh = PolyMesh.from_polygons(vertices, [*polygons, *fills])
+    hit = self_intersecting_mask(mesh)[k:]
+    fills = [t for t, b in zip(fills, hit, strict=True) if not b]
+    base = np.sort(PolyMesh.from_polygons(vertices, polygons).half_edges(), axis=1)
+    base_keys, base_counts = np.unique(base[:, 0] * n + base[:, 1], return_counts=True)
+    while fills:
+        fm = PolyMesh.from_polygons(vertices, fills)
+        he = np.sort(fm.half_edges(), axis=1)
         key = he[:, 0] * n + he[:, 1]
         _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-        use = counts[inv][mesh.face_offsets[k] :].reshape(-1, 3)  # the triangles' edges
-        bad |= (use > 2).any(1) | ((use == 1).sum(1) >= 2)
+        at = np.clip(np.searchsorted(base_keys, key), 0, max(len(base_keys) - 1, 0))
+        old = np.where(base_keys[at] == key, base_counts[at], 0) if len(base_keys) else 0
+        use, off = counts[inv] + old, fm.face_offsets[:-1]
+        free = np.add.reduceat((use == 1).astype(np.int64), off)
+        bad = (np.maximum.reduceat(use, off) > 2) | (2 * free >= fm.face_size)
         if not bad.any():
-            return tris
-        tris = [t for t, b in zip(tris, bad, strict=True) if not b]
+            return fills
+        fills = [t for t, b in zip(fills, bad, strict=True) if not b]
     return []
 
 
@@ -163,17 +173,18 @@ def repair(
     max_hole_edges: int,
     fill_unit: str = "triangle",
     drop_self_intersecting: bool = True,
+    bridge: bool = False,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
     (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
     the new faces that cut any face are dropped (two generated faces that cross are both
     wrong at least in part, and their place is a hole like any other); then the boundary
-    loops that touch ``region`` are closed (`close_holes`, across ``parts``) and cleaned
-    (`clean_fills`). Editing and generation both end with it."""
+    loops that touch ``region`` are closed (`close_holes`, across ``parts``, bridged with
+    ``bridge``) and cleaned (`clean_fills`). Editing and generation both end with it."""
     if drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
-    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges)
+    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges, bridge)
     return new, clean_fills(vertices, [*kept, *new], loops, fill_unit)
 
 
@@ -215,7 +226,7 @@ def regenerate(
     if cfg.close_holes:
         new, fill = repair(
             v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
-            cfg.drop_self_intersecting,
+            cfg.drop_self_intersecting, cfg.bridge,
         )  # fmt: skip
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]

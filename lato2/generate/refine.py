@@ -13,9 +13,10 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
 - ``snap``: every vertex moves onto the plane fitted to its nearest condition points
   (`snap_to_points`): the condition cloud is the surface that the mesh must lie on. The
   result is clipped to the cube, the frame of the flows.
-- ``close_holes``: boundary loops of at most ``max_hole_edges`` edges are closed with
-  minimum-area triangles (`lato2.topology.close`), each kept only if it adds no
-  self-intersecting face (`lato2.edit.merge.clean_fills`, the rule that editing uses).
+- ``close_holes``: the faces that cut another face are dropped (``drop_self_intersecting``),
+  then boundary loops of at most ``max_hole_edges`` edges are closed with minimum-area
+  triangles (`lato2.topology.close`), each triangle kept only if it cuts nothing
+  (``fill_unit``; `lato2.edit.merge.repair`, the step that editing uses).
 
 `refine_vertices` and `close_surface` apply them as the params say; the monolithic and the
 part-wise pipeline both call them.

@@ -185,28 +185,52 @@ def close_holes(
     region: np.ndarray,
     parts: np.ndarray | None = None,
     max_loop: int = 256,
+    bridge: bool = True,
+    quads: bool = True,
 ) -> list[list[np.ndarray]]:
-    """New triangles that close the boundary loops touching the vertex mask ``region``, one
-    list per loop (so that a caller can accept or refuse each loop's fill).
+    """New faces that close the boundary loops touching the vertex mask ``region``, one list
+    per loop (so that a caller can accept or refuse each loop's fill): triangles, except
+    that with ``quads`` a 4-edge hole whose neighbours are at least half quads (or larger)
+    becomes one quad, the missing face of a quad mesh, and on a triangle mesh two triangles.
 
     With ``parts`` (a label per vertex: the input when stitching, moved or not when
-    transforming), loops made of one part each are first bridged pairwise, the closest
-    pair first, so that the two sides of a seam close into one band, and the fill prefers
-    diagonals across parts (`fill_loop`). Loops longer than ``max_loop`` are left open (an
-    outer boundary, not a hole)."""
+    transforming), the fill prefers diagonals across parts (`fill_loop`), and with
+    ``bridge`` loops made of one part each are first bridged pairwise, the closest pair
+    first, so that the two sides of a seam that nothing joins close into one band. Bridging
+    also joins a small hole inside one part to one in the other, whose band then cuts the
+    surface, so `lato2.edit` leaves it off by default (`edit.bridge`). Loops longer than
+    ``max_loop`` are left open (an outer boundary, not a hole)."""
     v = np.asarray(vertices, np.float64)
     region = np.asarray(region, bool)
     loops = [lp for lp in boundary_loops(polygons) if region[lp].any()]
     if parts is not None:
         parts = np.asarray(parts)
-        loops = _bridge_parts(v, loops, parts)
+        if bridge:
+            loops = _bridge_parts(v, loops, parts)
     taken = edge_keys(polygons, len(v))
-    fills = [
-        fill_loop(v, lp, None if parts is None else parts[lp], taken)
-        for lp in loops
-        if len(lp) <= max_loop
-    ]
+    quad_side = _quad_neighbours(polygons, len(v)) if quads else None
+    fills = []
+    for lp in loops:
+        if len(lp) > max_loop:
+            continue
+        if quad_side is not None and len(lp) == 4:
+            keys = np.minimum(lp, np.roll(lp, -1)) * len(v) + np.maximum(lp, np.roll(lp, -1))
+            if 2 * sum(quad_side.get(int(k), False) for k in keys) >= 4:
+                fills.append([lp[::-1].copy()])  # wound against the loop, as fill_loop's
+                continue
+        fills.append(fill_loop(v, lp, None if parts is None else parts[lp], taken))
     return [f for f in fills if f]
+
+
+def _quad_neighbours(polygons: Sequence[np.ndarray], n: int) -> dict[int, bool]:
+    """Edge key ``min * n + max`` -> whether a polygon of four or more sides has it."""
+    out: dict[int, bool] = {}
+    for p in polygons:
+        p = np.asarray(p, np.int64)
+        big = len(p) >= 4
+        for k in (np.minimum(p, np.roll(p, -1)) * n + np.maximum(p, np.roll(p, -1))).tolist():
+            out[k] = out.get(k, False) or big
+    return out
 
 
 def _bridge_parts(v: np.ndarray, loops: list[np.ndarray], parts: np.ndarray) -> list[np.ndarray]:
