@@ -347,3 +347,4 @@ edit:
   fill_unit: triangle
   drop_self_intersecting: true  # the regenerated faces only; input faces are kept
   bridge: false  # join the loops of two inputs into one band before filling
+  drop_islands: true  # drop regenerated patches that touch no input face

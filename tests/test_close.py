@@ -249,3 +249,16 @@ def test_repair_drops_crossing_new_faces_but_never_kept_ones() -> None:
     kept = [f for k, f in enumerate(grid) if k != quad] + [spike]
     new, _ = repair(v, kept, [grid[quad]], region, None, 256)
     assert new == []
+
+
+def test_attached_drops_regenerated_patches_that_touch_no_input() -> None:
+    from lato2.edit.merge import attached
+
+    kept = [np.array([0, 1, 2, 3])]
+    near = np.array([2, 3, 4])  # shares an edge with the kept quad
+    chain = np.array([4, 5, 6])  # touches the kept quad only through `near`
+    far = np.array([7, 8, 9])  # a floating patch
+    out = attached(10, kept, [near, chain, far])
+    assert [p.tolist() for p in out] == [near.tolist(), chain.tolist()]
+    assert attached(10, kept, []) == []
+    assert [p.tolist() for p in attached(10, [], [far])] == [far.tolist()]  # no anchor at all

@@ -29,3 +29,6 @@ class EditConfig(Section):
     # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
     # whose band cuts the surface (docs/experiments.md, Session 12)
     bridge: bool = False
+    # drop the regenerated faces that no path of faces joins to an input face (floating
+    # patches at a seam; lato2.edit.merge.attached)
+    drop_islands: bool = True

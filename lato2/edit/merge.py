@@ -188,6 +188,27 @@ def repair(
     return new, clean_fills(vertices, [*kept, *new], loops, fill_unit)
 
 
+def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> list[np.ndarray]:
+    """The ``new`` faces that are connected (through shared vertices, over any faces) to a
+    ``kept`` face: a patch of regenerated faces that touches no input joins nothing, and at
+    a seam it only adds boundary edges and components. With no kept face at all there is
+    nothing to anchor to, and every new face stays."""
+    if not kept or not new:
+        return new
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = [*kept, *new]
+    rows = np.concatenate([np.full(len(p), k) for k, p in enumerate(faces)])
+    cols = np.concatenate(faces) + len(faces)  # face -> vertex incidence, one graph
+    size = len(faces) + n
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(size, size))
+    _, label = connected_components(g, directed=False)
+    anchored = np.zeros(label.max() + 1, bool)
+    anchored[label[: len(kept)]] = True
+    return [p for k, p in enumerate(new) if anchored[label[len(kept) + k]]]
+
+
 def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
@@ -228,6 +249,10 @@ def regenerate(
             v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
             cfg.drop_self_intersecting, cfg.bridge,
         )  # fmt: skip
+    if cfg.drop_islands:
+        both = attached(n, kept, [*new, *fill])
+        keep = {id(p) for p in both}
+        new, fill = [p for p in new if id(p) in keep], [p for p in fill if id(p) in keep]
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]
