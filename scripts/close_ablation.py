@@ -21,7 +21,7 @@ import numpy as np
 
 from lato2.config import load_params
 from lato2.data.store import open_store
-from lato2.edit.merge import clean_fills
+from lato2.edit.merge import repair
 from lato2.edit.quality import self_intersecting_mask
 from lato2.generate.evaluate import (
     boundary_edge_share,
@@ -32,7 +32,6 @@ from lato2.generate.evaluate import (
 from lato2.generate.pipeline import load_models
 from lato2.generate.stage import chosen_meshes
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.close import close_holes
 from lato2.vflow.stage import sampler_of
 
 VARIANTS = {
@@ -45,14 +44,13 @@ VARIANTS = {
 
 
 def closed(mesh: PolyMesh, c: dict | None, max_edges: int) -> PolyMesh:
+    """``mesh`` closed as `lato2.generate.refine.close_surface` does, with variant ``c``."""
     v, polys = mesh.vertices, [np.asarray(p, np.int64) for p in mesh.polygons()]
     if c is None or not polys:
         return mesh
-    if c["drop"]:
-        hit = self_intersecting_mask(mesh)
-        polys = [p for p, h in zip(polys, hit, strict=True) if not h]
-    loops = close_holes(v, polys, np.ones(len(v), bool), None, max_edges, quads=c["quads"])
-    return PolyMesh.from_polygons(v, [*polys, *clean_fills(v, polys, loops, c["unit"])])
+    every = np.ones(len(v), bool)
+    new, fill = repair(v, [], polys, every, None, max_edges, c["unit"], c["drop"], quads=c["quads"])
+    return PolyMesh.from_polygons(v, [*new, *fill])
 
 
 def main() -> None:

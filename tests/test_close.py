@@ -258,7 +258,6 @@ def test_attached_drops_regenerated_patches_that_touch_no_input() -> None:
     near = np.array([2, 3, 4])  # shares an edge with the kept quad
     chain = np.array([4, 5, 6])  # touches the kept quad only through `near`
     far = np.array([7, 8, 9])  # a floating patch
-    out = attached(10, kept, [near, chain, far])
-    assert [p.tolist() for p in out] == [near.tolist(), chain.tolist()]
-    assert attached(10, kept, []) == []
-    assert [p.tolist() for p in attached(10, [], [far])] == [far.tolist()]  # no anchor at all
+    assert attached(10, kept, [near, chain, far]).tolist() == [True, True, False]
+    assert attached(10, kept, []).tolist() == []
+    assert attached(10, [], [far]).tolist() == [True]  # no anchor at all

@@ -28,7 +28,7 @@ from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.topology.close import close_holes
+from lato2.topology.close import close_holes, polygon_edge_keys
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 
@@ -53,14 +53,6 @@ class Edit:
     filled: np.ndarray  # [F] bool: the new faces of the hole closing (after the T-Flow's)
 
 
-def _edge_keys(polys: list[np.ndarray], n: int) -> np.ndarray:
-    if not polys:
-        return np.zeros(0, np.int64)
-    e = np.concatenate([np.stack([p, np.roll(p, -1)], 1) for p in polys])
-    e = np.sort(e, axis=1)
-    return e[:, 0] * n + e[:, 1]
-
-
 def add_faces(
     n: int, kept: list[np.ndarray], candidates: list[np.ndarray], junction: np.ndarray,
     bridge: np.ndarray | None = None,
@@ -68,7 +60,7 @@ def add_faces(
     """The candidates that may join the kept faces: a junction corner, not a kept polygon,
     no edge in a third face; with ``bridge`` (a part label per vertex), only faces across
     two parts (``--keep-internal``)."""
-    keys, counts = np.unique(_edge_keys(kept, n), return_counts=True)
+    keys, counts = np.unique(polygon_edge_keys(kept, n), return_counts=True)
     used = dict(zip(keys.tolist(), counts.tolist(), strict=True))
     seen = {tuple(sorted(p.tolist())) for p in kept}
     out = []
@@ -77,7 +69,7 @@ def add_faces(
             continue
         if bridge is not None and len(np.unique(bridge[p])) < 2:
             continue
-        ek = _edge_keys([p], n).tolist()
+        ek = polygon_edge_keys([p], n).tolist()
         if any(used.get(k, 0) >= 2 for k in ek):
             continue
         for k in ek:
@@ -96,7 +88,7 @@ def clean_fills(
     loops: list[list[np.ndarray]],
     unit: str = "loop",
 ) -> list[np.ndarray]:
-    """The loops' fill triangles that leave the self-intersecting face count as it was.
+    """The loops' fill faces that leave the self-intersecting face count as it was.
 
     ``unit="loop"`` takes or refuses each loop's fill whole (largest loop first): a hole
     stays a hole or is closed. ``unit="triangle"`` keeps every triangle that cuts nothing
@@ -146,12 +138,10 @@ def prune_fills(
     mesh = PolyMesh.from_polygons(vertices, [*polygons, *fills])
     hit = self_intersecting_mask(mesh)[k:]
     fills = [t for t, b in zip(fills, hit, strict=True) if not b]
-    base = np.sort(PolyMesh.from_polygons(vertices, polygons).half_edges(), axis=1)
-    base_keys, base_counts = np.unique(base[:, 0] * n + base[:, 1], return_counts=True)
+    base_keys, base_counts = np.unique(polygon_edge_keys(polygons, n), return_counts=True)
     while fills:
         fm = PolyMesh.from_polygons(vertices, fills)
-        he = np.sort(fm.half_edges(), axis=1)
-        key = he[:, 0] * n + he[:, 1]
+        key = polygon_edge_keys(fills, n)  # in the order of fm's half-edges
         _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
         at = np.clip(np.searchsorted(base_keys, key), 0, max(len(base_keys) - 1, 0))
         old = np.where(base_keys[at] == key, base_counts[at], 0) if len(base_keys) else 0
@@ -174,27 +164,29 @@ def repair(
     fill_unit: str = "triangle",
     drop_self_intersecting: bool = True,
     bridge: bool = False,
+    quads: bool = True,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
     (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
     the new faces that cut any face are dropped (two generated faces that cross are both
     wrong at least in part, and their place is a hole like any other); then the boundary
     loops that touch ``region`` are closed (`close_holes`, across ``parts``, bridged with
-    ``bridge``) and cleaned (`clean_fills`). Editing and generation both end with it."""
+    ``bridge``, 4-edge holes among quads as quads with ``quads``) and cleaned
+    (`clean_fills`). Editing and generation both end with it."""
     if drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
-    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges, bridge)
+    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges, bridge, quads)
     return new, clean_fills(vertices, [*kept, *new], loops, fill_unit)
 
 
-def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> list[np.ndarray]:
-    """The ``new`` faces that are connected (through shared vertices, over any faces) to a
-    ``kept`` face: a patch of regenerated faces that touches no input joins nothing, and at
-    a seam it only adds boundary edges and components. With no kept face at all there is
-    nothing to anchor to, and every new face stays."""
+def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarray:
+    """``[len(new)]`` bool: the ``new`` faces that are connected (through shared vertices,
+    over any faces) to a ``kept`` face. A patch of regenerated faces that touches no input
+    joins nothing, and at a seam it only adds boundary edges and components. With no kept
+    face at all there is nothing to anchor to, and every new face counts as attached."""
     if not kept or not new:
-        return new
+        return np.ones(len(new), bool)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
@@ -206,7 +198,7 @@ def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> list[np.n
     _, label = connected_components(g, directed=False)
     anchored = np.zeros(label.max() + 1, bool)
     anchored[label[: len(kept)]] = True
-    return [p for k, p in enumerate(new) if anchored[label[len(kept) + k]]]
+    return anchored[label[len(kept) : len(faces)]]  # the face nodes; vertex nodes follow
 
 
 def regenerate(
@@ -250,9 +242,9 @@ def regenerate(
             cfg.drop_self_intersecting, cfg.bridge,
         )  # fmt: skip
     if cfg.drop_islands:
-        both = attached(n, kept, [*new, *fill])
-        keep = {id(p) for p in both}
-        new, fill = [p for p in new if id(p) in keep], [p for p in fill if id(p) in keep]
+        ok, m = attached(n, kept, [*new, *fill]), len(new)
+        new = [p for p, a in zip(new, ok[:m], strict=True) if a]
+        fill = [p for p, a in zip(fill, ok[m:], strict=True) if a]
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]

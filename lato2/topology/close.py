@@ -49,6 +49,7 @@ def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
     for k, (a, b) in enumerate(edges):
         at[a].insert(0, k)
         at[b].append(k)
+    along = set(edges)
     used = [False] * len(edges)
     loops = []
     for k0, (a0, b0) in enumerate(edges):
@@ -60,7 +61,7 @@ def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
             if v in pos:  # a loop closed: give it off, go on from v
                 p = pos[v]
                 if len(path) - p >= 3:
-                    loops.append(_wind(path[p:], edges))
+                    loops.append(_wind(path[p:], along))
                 for u in path[p + 1 :]:
                     del pos[u]
                 del path[p + 1 :]
@@ -76,10 +77,9 @@ def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
     return loops
 
 
-def _wind(loop: list[int], edges: list[tuple[int, int]]) -> np.ndarray:
+def _wind(loop: list[int], along: set[tuple[int, int]]) -> np.ndarray:
     """``loop`` as an array, reversed when more of its edges run against their polygon's
-    winding than along it."""
-    along = set(edges)
+    winding (``along``: the boundary half-edges as the polygons wind them) than along it."""
     nxt = loop[1:] + loop[:1]
     agree = sum((a, b) in along for a, b in zip(loop, nxt, strict=True))
     out = np.asarray(loop, np.int64)
@@ -135,13 +135,19 @@ def fill_loop(
     return _triangulate(x, loop, allowed) or []
 
 
-def edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
-    """The polygons' undirected edges as sorted unique keys ``min * V + max``."""
+def polygon_edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
+    """Each polygon's edges in winding order, polygons concatenated, as undirected keys
+    ``min * V + max`` (repeats kept: a count per key is the number of faces on the edge)."""
     if not len(polygons):
         return np.zeros(0, np.int64)
     p = [np.asarray(q, np.int64) for q in polygons]
     e = np.concatenate([np.stack([q, np.roll(q, -1)], 1) for q in p])
-    return np.unique(e.min(1) * num_vertices + e.max(1))
+    return e.min(1) * num_vertices + e.max(1)
+
+
+def edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
+    """The polygons' undirected edges as sorted unique keys ``min * V + max``."""
+    return np.unique(polygon_edge_keys(polygons, num_vertices))
 
 
 def _triangulate(x: np.ndarray, loop: np.ndarray, allowed: np.ndarray) -> list | None:
@@ -214,8 +220,8 @@ def close_holes(
         if len(lp) > max_loop:
             continue
         if quad_side is not None and len(lp) == 4:
-            keys = np.minimum(lp, np.roll(lp, -1)) * len(v) + np.maximum(lp, np.roll(lp, -1))
-            if 2 * sum(quad_side.get(int(k), False) for k in keys) >= 4:
+            keys = polygon_edge_keys([lp], len(v)).tolist()
+            if 2 * sum(quad_side.get(k, False) for k in keys) >= 4:
                 fills.append([lp[::-1].copy()])  # wound against the loop, as fill_loop's
                 continue
         fills.append(fill_loop(v, lp, None if parts is None else parts[lp], taken))
@@ -226,9 +232,8 @@ def _quad_neighbours(polygons: Sequence[np.ndarray], n: int) -> dict[int, bool]:
     """Edge key ``min * n + max`` -> whether a polygon of four or more sides has it."""
     out: dict[int, bool] = {}
     for p in polygons:
-        p = np.asarray(p, np.int64)
         big = len(p) >= 4
-        for k in (np.minimum(p, np.roll(p, -1)) * n + np.maximum(p, np.roll(p, -1))).tolist():
+        for k in polygon_edge_keys([p], n).tolist():
             out[k] = out.get(k, False) or big
     return out
 
