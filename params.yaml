@@ -337,6 +337,14 @@ generate:
   max_hole_edges: 256
   fill_unit: triangle  # keep each fill triangle that cuts nothing (or: loop, all or none)
   drop_self_intersecting: true  # drop the generated faces that cut another, then close
+  # after the closing, regrow_rounds times drop the faces that block a hole's fill and
+  # close again; then normal_flip_passes passes of edge flips toward the condition's
+  # normals. min_normal_agreement > 0 first drops the faces that lean off the condition's
+  # surface (mean |cos| below it): |NC| up, but their vertices end on no face, so it is off
+  # (docs/experiments.md, Session 13)
+  min_normal_agreement: 0.0
+  regrow_rounds: 3
+  normal_flip_passes: 4
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
 edit:
@@ -346,5 +354,6 @@ edit:
   max_hole_edges: 256
   fill_unit: triangle
   drop_self_intersecting: true  # the regenerated faces only; input faces are kept
+  regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
   bridge: false  # join the loops of two inputs into one band before filling
   drop_islands: true  # drop regenerated patches that touch no input face

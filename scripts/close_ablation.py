@@ -5,7 +5,11 @@ models, the default sampler), and the same surface is then closed in each way be
 scored against the store's mesh: no closing; each loop's fill taken whole or not at all
 (`fill_unit: loop`); each fill triangle that cuts nothing (`triangle`); + the generated faces
 that cut another face dropped first (`drop_self_intersecting`); + a 4-edge hole among quads
-filled as one quad (`close_holes(quads=True)`, the default).
+filled as one quad (`close_holes(quads=True)`, session 12's default); + holes reopened where
+a fold blocks their fill (`generate.regrow_rounds`); + triangle pairs flipped toward the
+condition's normals (`generate.normal_flip_passes`: the default since session 13, i.e.
+`lato2.generate.refine.close_surface` itself); and, not the default, the faces that lean
+off the condition's surface dropped first (`generate.min_normal_agreement: 0.65`).
 
     python scripts/close_ablation.py --store build/samples --models build --out F [--split all]
 """
@@ -20,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import load_params
+from lato2.config.generate import GenerateConfig
 from lato2.data.store import open_store
 from lato2.edit.merge import repair
 from lato2.edit.quality import self_intersecting_mask
@@ -30,8 +35,10 @@ from lato2.generate.evaluate import (
     surface_scores,
 )
 from lato2.generate.pipeline import load_models
+from lato2.generate.refine import close_surface
 from lato2.generate.stage import chosen_meshes
 from lato2.mesh.polymesh import PolyMesh
+from lato2.vflow.data import condition_pool
 from lato2.vflow.stage import sampler_of
 
 VARIANTS = {
@@ -39,16 +46,22 @@ VARIANTS = {
     "loop unit": dict(unit="loop", drop=False, quads=False),
     "triangle unit": dict(unit="triangle", drop=False, quads=False),
     "+ drop crossing faces": dict(unit="triangle", drop=True, quads=False),
-    "+ quad holes (default)": dict(unit="triangle", drop=True, quads=True),
+    "+ quad holes": dict(unit="triangle", drop=True, quads=True),
+    "+ regrow": dict(lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0}),
+    "+ normal flips (default)": dict(lib={}),
+    "+ normal agreement 0.65": dict(lib={"min_normal_agreement": 0.65}),
 }
 
 
-def closed(mesh: PolyMesh, c: dict | None, max_edges: int) -> PolyMesh:
+def closed(mesh: PolyMesh, c: dict | None, g: GenerateConfig, pts, nrm) -> PolyMesh:
     """``mesh`` closed as `lato2.generate.refine.close_surface` does, with variant ``c``."""
     v, polys = mesh.vertices, [np.asarray(p, np.int64) for p in mesh.polygons()]
     if c is None or not polys:
         return mesh
+    if "lib" in c:  # the library's own closing, with the row's overrides
+        return close_surface(mesh, g.model_copy(update={"close_holes": True, **c["lib"]}), pts, nrm)
     every = np.ones(len(v), bool)
+    max_edges = g.max_hole_edges
     new, fill = repair(v, [], polys, every, None, max_edges, c["unit"], c["drop"], quads=c["quads"])
     return PolyMesh.from_polygons(v, [*new, *fill])
 
@@ -70,16 +83,18 @@ def main() -> None:
     rows: dict[str, list] = {k: [] for k in VARIANTS}
     for i in idx:
         r = evaluate_mesh(models, store, i, params, sampler_of(params), 1.0, anchor=False)
+        pts, nrm = condition_pool(store.get(int(i), keys=("points", "normals", "mode")))
         for name, c in VARIANTS.items():
             t0 = time.perf_counter()
-            m = closed(r.ours, c, g.max_hole_edges)
+            m = closed(r.ours, c, g, pts, nrm)
             dt = time.perf_counter() - t0
             s = surface_scores(m, r.truth, params)
             rows[name].append(
                 dict(cd_l1=s["cd_l1"], nc=s["nc"], boundary_edge_share=boundary_edge_share(m),
                      gt_boundary_edge_share=boundary_edge_share(r.truth), quad_share=quad_share(m),
                      self_intersecting=int(self_intersecting_mask(m).sum()),
-                     polygons=m.num_faces, seconds=dt)
+                     polygons=m.num_faces, seconds=dt,
+                     used_vertices=len(np.unique(m.face_index)) / m.num_vertices)
             )  # fmt: skip
         print(r.id, flush=True)
     out = {k: {c: float(np.mean([x[c] for x in v])) for c in v[0]} for k, v in rows.items()}

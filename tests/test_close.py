@@ -251,6 +251,37 @@ def test_repair_drops_crossing_new_faces_but_never_kept_ones() -> None:
     assert new == []
 
 
+def _slot_with_flap() -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
+    """The slot of `_slot_with_spike`, and a generated flap hung from its rim vertex 7 that
+    crosses the slot's plane inside the slot: it cuts no face, but every fill of the slot
+    would cut it."""
+    v, faces, _ = _slot_with_spike(20.0)
+    v = np.concatenate([v[:24], [[2.5, 1.5, -0.5], [2.6, 1.6, 0.5]]])
+    region = np.zeros(26, bool)
+    region[[7, 8, 9, 10, 13, 14, 15, 16]] = True
+    return v, faces[:-1], np.array([7, 24, 25]), region
+
+
+def test_regrow_drops_the_flap_that_blocks_a_fill_and_closes_the_hole() -> None:
+    from lato2.edit.merge import repair
+    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.mesh.polymesh import PolyMesh
+
+    v, grid, flap, region = _slot_with_flap()
+    assert self_intersecting_faces(PolyMesh.from_polygons(v, [*grid, flap])) == 0
+    rim = len(boundary_edges(PolyMesh.from_polygons(v, grid)))  # outer rim + the slot
+    new, fill = repair(v, grid, [flap], region, None, 256)  # no regrow: the slot stays open
+    assert len(new) == 1 and 0 < len(fill) < 6
+    new, fill = repair(v, grid, [flap], region, None, 256, regrow=1)
+    assert new == [] and len(fill) == 6  # the flap went, the slot is closed whole
+    closed = PolyMesh.from_polygons(v, [*grid, *fill])
+    assert self_intersecting_faces(closed) == 0
+    assert len(boundary_edges(closed)) == rim - 8  # only the grid's outer rim is left
+    # a kept flap is never dropped: the fill makes do around it
+    new, fill = repair(v, [*grid, flap], [], region, None, 256, regrow=2)
+    assert new == [] and len(fill) < 6
+
+
 def test_attached_drops_regenerated_patches_that_touch_no_input() -> None:
     from lato2.edit.merge import attached
 

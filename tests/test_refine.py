@@ -8,7 +8,14 @@ import numpy as np
 
 from lato2.config.generate import GenerateConfig
 from lato2.generate.evaluate import boundary_edge_share
-from lato2.generate.refine import close_surface, refine_vertices, snap_to_points, thin
+from lato2.generate.refine import (
+    close_surface,
+    normal_agreement,
+    point_normals,
+    refine_vertices,
+    snap_to_points,
+    thin,
+)
 from lato2.mesh.polymesh import PolyMesh
 
 
@@ -104,5 +111,94 @@ def test_close_surface_drops_generated_faces_that_cut_the_surface() -> None:
     # the spike is gone, the quad it cut is a hole that the closing fills again
     assert not any(p.max() >= 8 for p in closed.polygons())
     assert boundary_edge_share(closed) == 0.0
-    kept = close_surface(pierced, GenerateConfig(drop_self_intersecting=False))
-    assert any(p.max() >= 8 for p in kept.polygons())  # with the flag off, it stays
+    # with the flag off it stays (regrowing would drop it too: the fill of its own rim
+    # cuts the quad)
+    off = GenerateConfig(drop_self_intersecting=False, regrow_rounds=0)
+    assert any(p.max() >= 8 for p in close_surface(pierced, off).polygons())
+
+
+def _plate_with_flap() -> tuple[PolyMesh, np.ndarray, np.ndarray]:
+    """A flat 4x4 grid of quads at z = 0, a vertical quad flap standing on its middle, and
+    condition points (with normals +z) sampled on the plate only."""
+    xs = np.linspace(-0.4, 0.4, 5)
+    v = np.array([[x, y, 0.0] for y in xs for x in xs])
+    quads = [
+        [5 * y + x, 5 * y + x + 1, 5 * y + x + 6, 5 * y + x + 5] for y in range(4) for x in range(4)
+    ]
+    v = np.concatenate([v, [[0.0, 0.0, 0.2], [0.2, 0.0, 0.2]]])
+    flap = [12, 13, 26, 25]  # on the plate's edge (0, 0)-(0.2, 0), standing up
+    rng = np.random.default_rng(0)
+    pts = np.c_[rng.uniform(-0.4, 0.4, (2000, 2)), np.zeros(2000)]
+    return PolyMesh.from_polygons(v, [*quads, flap]), pts, np.tile([0.0, 0.0, 1.0], (2000, 1))
+
+
+def test_face_normals_and_centroids_follow_the_winding() -> None:
+    mesh, _, _ = _plate_with_flap()
+    n, c = mesh.face_normals(), mesh.face_centroids()
+    assert np.allclose(np.abs(n[:16, 2]), 1.0) and np.allclose(np.abs(n[16]), [0, 1, 0])
+    assert np.allclose(c[16], [0.1, 0.0, 0.1])
+    flipped = PolyMesh.from_polygons(mesh.vertices, [p[::-1] for p in mesh.polygons()])
+    assert np.allclose(flipped.face_normals(), -n)
+
+
+def test_normal_agreement_scores_a_flap_low_with_or_without_normals() -> None:
+    mesh, pts, nrm = _plate_with_flap()
+    for normals in (nrm, point_normals(pts, None)):  # given, and estimated from the points
+        a = normal_agreement(mesh, pts, normals)
+        assert a[:16].min() > 0.99 and a[16] < 0.05
+    bad = nrm.copy()
+    bad[:10] = np.nan  # a NaN normal is estimated, not trusted
+    assert np.allclose(np.abs(point_normals(pts, bad)[:, 2]), 1.0)
+
+
+def test_close_surface_drops_faces_off_the_condition_surface() -> None:
+    mesh, pts, nrm = _plate_with_flap()
+    # the plate's rim (16 edges) stays open; the filter is off by default
+    cfg = GenerateConfig(max_hole_edges=8, min_normal_agreement=0.65)
+    out = close_surface(mesh, cfg, pts, nrm)
+    assert out.num_faces == 16 and not any(p.max() >= 25 for p in out.polygons())
+    assert close_surface(mesh, cfg, pts, None).num_faces == 16  # bare XYZ points work too
+    # off, or with no condition to judge by, the flap stays
+    off = cfg.model_copy(update={"min_normal_agreement": 0.0})
+    assert close_surface(mesh, off, pts, nrm).num_faces == 17
+    assert close_surface(mesh, cfg).num_faces == 17
+    assert GenerateConfig().min_normal_agreement == 0.0
+
+
+def test_without_unused_drops_only_the_vertices_no_face_uses() -> None:
+    mesh, _, _ = _plate_with_flap()
+    flat = PolyMesh.from_polygons(mesh.vertices, mesh.polygons()[:16])  # 25, 26 now unused
+    out = flat.without_unused()
+    assert out.num_vertices == 25 and np.array_equal(out.vertices, mesh.vertices[:25])
+    assert [p.tolist() for p in out.polygons()] == [p.tolist() for p in flat.polygons()]
+    assert mesh.without_unused() is mesh
+
+
+def _ridge() -> tuple[PolyMesh, np.ndarray, np.ndarray]:
+    """A condition shaped like a roof (two planes meeting along a ridge on the x axis) and a
+    square whose corners lie on it, split by the diagonal across the ridge: only the
+    diagonal along the ridge gives faces in the roof's planes."""
+    v = np.array([[-0.3, 0.0, 0.1], [0.0, -0.3, 0.0], [0.3, 0.0, 0.1], [0.0, 0.3, 0.0]])
+    across = PolyMesh.from_polygons(v, [[0, 1, 3], [1, 2, 3]])  # diagonal 1-3 crosses it
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(-0.3, 0.3, (4000, 2))
+    xy = xy[np.abs(xy).sum(1) <= 0.3]
+    pts = np.c_[xy, 0.1 - np.abs(xy[:, 1]) / 3.0]  # roof: ridge along x at z = 0.1
+    nrm = np.c_[np.zeros(len(xy)), np.sign(xy[:, 1]) / 3.0, np.ones(len(xy))]
+    return across, pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def test_normal_flips_turn_a_pair_toward_the_condition_and_keep_the_rest() -> None:
+    from lato2.generate.flips import normal_flips
+
+    across, pts, nrm = _ridge()
+    out = normal_flips(across, pts, nrm)
+    assert np.array_equal(out.vertices, across.vertices) and out.num_faces == 2
+    assert {tuple(sorted(p.tolist())) for p in out.polygons()} == {(0, 1, 2), (0, 2, 3)}
+    assert normal_agreement(out, pts, nrm).min() > normal_agreement(across, pts, nrm).max()
+    n0, n1 = across.face_normals().sum(0), out.face_normals().sum(0)
+    assert n0 @ n1 > 0  # wound as before: no face turned over
+    assert normal_flips(out, pts, nrm).polygons()[0].tolist() == out.polygons()[0].tolist()
+    assert normal_flips(across, pts, nrm, passes=0) is across
+    quad = PolyMesh.from_polygons(across.vertices, [[0, 1, 2, 3]])
+    assert normal_flips(quad, pts, nrm) is quad  # quads are left alone

@@ -25,6 +25,9 @@ class EditConfig(Section):
     # before the closing, drop the regenerated faces that cut another face (the input faces
     # are never dropped); their hole is then closed like any other (lato2.edit.merge.repair)
     drop_self_intersecting: bool = True
+    # after the closing, rounds of: drop the regenerated faces that block an open hole's
+    # fill, close again (lato2.edit.merge.repair; 0 = off)
+    regrow_rounds: int = Field(3, ge=0, le=16)
     # join a loop of one input to the nearest loop of another before filling (a band across
     # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
     # whose band cuts the surface (docs/experiments.md, Session 12)

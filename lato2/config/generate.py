@@ -35,6 +35,17 @@ class GenerateConfig(Section):
     max_hole_edges: int = Field(256, ge=3)
     fill_unit: Literal["loop", "triangle"] = "triangle"  # as edit.fill_unit
     drop_self_intersecting: bool = True  # as edit.drop_self_intersecting, for every face
+    # before the closing, drop the faces whose normal agrees with those of their
+    # snap_neighbours nearest condition points by less than this mean |cos| (0 = off; at
+    # 0.65 |NC| rises but 26% of the dev set's vertices lose every face, docs/experiments.md,
+    # Session 13)
+    min_normal_agreement: float = Field(0.0, ge=0.0, le=1.0)
+    # after it, rounds of: drop the faces that block an open hole's fill, close again
+    # (lato2.edit.merge.repair; 0 = off)
+    regrow_rounds: int = Field(3, ge=0, le=16)
+    # then passes of edge flips that turn triangle pairs toward the condition's normals
+    # (lato2.generate.flips; 0 = off)
+    normal_flip_passes: int = Field(4, ge=0, le=32)
 
     @model_validator(mode="after")
     def _scales(self) -> GenerateConfig:

@@ -28,7 +28,7 @@ from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.topology.close import close_holes, polygon_edge_keys
+from lato2.topology.close import boundary_loops, close_holes, polygon_edge_keys
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 
@@ -165,6 +165,7 @@ def repair(
     drop_self_intersecting: bool = True,
     bridge: bool = False,
     quads: bool = True,
+    regrow: int = 0,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
     (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
@@ -172,12 +173,59 @@ def repair(
     wrong at least in part, and their place is a hole like any other); then the boundary
     loops that touch ``region`` are closed (`close_holes`, across ``parts``, bridged with
     ``bridge``, 4-edge holes among quads as quads with ``quads``) and cleaned
-    (`clean_fills`). Editing and generation both end with it."""
+    (`clean_fills`). Editing and generation both end with it.
+
+    ``regrow`` rounds then reopen the holes that are still open: a hole stays open when
+    every fill of it cuts a face next to it (a fold or flap of generated faces lies over
+    it), so the new and fill faces on its rim that its fill would cut are dropped and the
+    larger hole is closed again. Only those faces go, not the whole rim: dropping every face
+    around a hole (session 12) let the fills cut across the shape."""
     if drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
-    loops = close_holes(vertices, [*kept, *new], region, parts, max_hole_edges, bridge, quads)
-    return new, clean_fills(vertices, [*kept, *new], loops, fill_unit)
+
+    def close(faces: list[np.ndarray]) -> list[np.ndarray]:
+        loops = close_holes(vertices, faces, region, parts, max_hole_edges, bridge, quads)
+        return clean_fills(vertices, faces, loops, fill_unit)
+
+    fill = close([*kept, *new])
+    for _ in range(regrow):
+        drop = _blocking(vertices, kept, [*new, *fill], region, parts, max_hole_edges, quads)
+        if not drop.any():
+            break
+        m = len(new)
+        new = [p for p, d in zip(new, drop[:m], strict=True) if not d]
+        fill = [p for p, d in zip(fill, drop[m:], strict=True) if not d]
+        fill += close([*kept, *new, *fill])
+    return new, fill
+
+
+def _blocking(
+    vertices: np.ndarray,
+    kept: list[np.ndarray],
+    faces: list[np.ndarray],
+    region: np.ndarray,
+    parts: np.ndarray | None,
+    max_hole_edges: int,
+    quads: bool,
+) -> np.ndarray:
+    """``[len(faces)]`` bool: the ``faces`` (never ``kept``) with a corner on an open loop
+    that the loop's fill, put in place, makes self-intersecting (pymeshlab's test)."""
+    everything = [*kept, *faces]
+    loops = [
+        lp for lp in boundary_loops(everything) if len(lp) <= max_hole_edges and region[lp].any()
+    ]
+    if not loops:
+        return np.zeros(len(faces), bool)
+    fills = close_holes(vertices, everything, region, parts, max_hole_edges, False, quads)
+    tris = [t for tt in fills for t in tt]
+    if not tris:
+        return np.zeros(len(faces), bool)
+    hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*everything, *tris]))
+    rim = np.zeros(len(vertices), bool)
+    rim[np.concatenate(loops)] = True
+    on_rim = np.array([bool(rim[p].any()) for p in faces], bool)
+    return hit[len(kept) : len(everything)] & on_rim
 
 
 def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarray:
@@ -239,7 +287,7 @@ def regenerate(
     if cfg.close_holes:
         new, fill = repair(
             v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
-            cfg.drop_self_intersecting, cfg.bridge,
+            cfg.drop_self_intersecting, cfg.bridge, regrow=cfg.regrow_rounds,
         )  # fmt: skip
     if cfg.drop_islands:
         ok, m = attached(n, kept, [*new, *fill]), len(new)

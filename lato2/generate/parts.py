@@ -136,6 +136,6 @@ def generate_parts(
             m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
             meshes.append(m.with_vertices(f.from_part(m.vertices)))
         mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
-    mesh = close_surface(mesh, params.generate)
+    mesh = close_surface(mesh, params.generate, points, normals).without_unused()
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

@@ -127,7 +127,7 @@ def generate(
         v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
         structure=cells if same_grid else None, key=key,
     )  # fmt: skip
-    mesh = close_surface(mesh, g)
+    mesh = close_surface(mesh, g, points, normals).without_unused()
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)

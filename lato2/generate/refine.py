@@ -13,10 +13,15 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
 - ``snap``: every vertex moves onto the plane fitted to its nearest condition points
   (`snap_to_points`): the condition cloud is the surface that the mesh must lie on. The
   result is clipped to the cube, the frame of the flows.
-- ``close_holes``: the faces that cut another face are dropped (``drop_self_intersecting``),
-  then boundary loops of at most ``max_hole_edges`` edges are closed with minimum-area
-  triangles (`lato2.topology.close`), each triangle kept only if it cuts nothing
-  (``fill_unit``; `lato2.edit.merge.repair`, the step that editing uses).
+- ``close_holes``: optionally the faces that lean away from the condition's surface are
+  dropped (``min_normal_agreement``: the mean |cos| between a face's normal and those of the
+  condition points nearest it; off by default, since their vertices are then on no face),
+  then the faces that cut another face (``drop_self_intersecting``); boundary loops of at
+  most ``max_hole_edges`` edges are closed with minimum-area triangles
+  (`lato2.topology.close`), each triangle kept only if it cuts nothing (``fill_unit``), and
+  ``regrow_rounds`` times the faces that block a hole's fill are dropped and the hole is
+  closed again (`lato2.edit.merge.repair`, the step that editing uses); then triangle pairs
+  are flipped toward the condition's normals (``normal_flip_passes``, `lato2.generate.flips`).
 
 `refine_vertices` and `close_surface` apply them as the params say; the monolithic and the
 part-wise pipeline both call them.
@@ -30,6 +35,7 @@ from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
 from lato2.edit.merge import repair
+from lato2.generate.flips import normal_flips
 from lato2.mesh.polymesh import PolyMesh
 from lato2.vflow.condition import farthest_points
 
@@ -44,23 +50,60 @@ def thin(vertices: np.ndarray, n: int) -> np.ndarray:
     return v[idx]
 
 
+def local_planes(points: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares plane of each query's ``k`` nearest ``points``: its centre ``[Q,3]``
+    and unit normal ``[Q,3]`` (the smallest principal axis of their spread, unsigned)."""
+    k = min(k, len(points))
+    _, idx = cKDTree(points).query(queries, k=k)
+    nb = points[np.asarray(idx).reshape(len(queries), k)]
+    centre = nb.mean(1)
+    d = nb - centre[:, None]
+    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    return centre, vecs[:, :, 0]  # eigh sorts ascending: the direction of least spread
+
+
 def snap_to_points(vertices: np.ndarray, points: np.ndarray, k: int = 8) -> np.ndarray:
     """Each vertex projected onto the least-squares plane of its ``k`` nearest ``points``
-    (the smallest principal axis of their spread is the plane's normal). It needs no normals,
-    so a bare XYZ condition works the same; where the k points span no plane (a line, one
-    point) the vertex moves onto their mean along the weakest axis only."""
+    (`local_planes`). It needs no normals, so a bare XYZ condition works the same; where the
+    k points span no plane (a line, one point) the vertex moves onto their mean along the
+    weakest axis only."""
     v = np.asarray(vertices, np.float64).reshape(-1, 3)
     p = np.asarray(points, np.float64).reshape(-1, 3)
     if not len(v) or not len(p):
         return v
-    k = min(k, len(p))
-    _, idx = cKDTree(p).query(v, k=k)
-    nb = p[np.asarray(idx).reshape(len(v), k)]
-    centre = nb.mean(1)
-    d = nb - centre[:, None]
-    _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
-    normal = vecs[:, :, 0]  # eigh sorts ascending: the direction of least spread
+    centre, normal = local_planes(p, v, k)
     return v - ((v - centre) * normal).sum(1, keepdims=True) * normal
+
+
+def point_normals(points: np.ndarray, normals: np.ndarray | None, k: int = 8) -> np.ndarray:
+    """Unit normals of the condition ``points``: the given ``normals`` where they are finite
+    and non-zero, else those of the plane of each point's ``k`` nearest (`local_planes`), so
+    that a bare XYZ cloud gets them too (unsigned, which is all `normal_agreement` needs)."""
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    n = None if normals is None else np.asarray(normals, np.float64).reshape(-1, 3)
+    if n is None or len(n) != len(p):
+        return local_planes(p, p, k)[1]
+    norm = np.linalg.norm(n, axis=1, keepdims=True)
+    bad = ~(np.isfinite(norm[:, 0]) & (norm[:, 0] > 0))
+    n = n / np.where(bad[:, None], 1.0, norm)
+    if bad.any():
+        n[bad] = local_planes(p, p[bad], k)[1]
+    return n
+
+
+def normal_agreement(
+    mesh: PolyMesh, points: np.ndarray, normals: np.ndarray, k: int = 8
+) -> np.ndarray:
+    """``[F]`` in [0, 1]: per polygon, the mean |cos| between its normal and the unit
+    ``normals`` of the ``k`` condition ``points`` nearest its centroid. A face that lies in
+    the condition's surface scores near 1; one that spans across it (a flap, a fold, a face
+    from one side of a thin part to the other) scores low."""
+    if not mesh.num_faces or not len(points):
+        return np.ones(mesh.num_faces)
+    k = min(k, len(points))
+    _, idx = cKDTree(points).query(mesh.face_centroids(), k=k)
+    idx = np.asarray(idx).reshape(mesh.num_faces, k)
+    return np.abs(np.einsum("fc,fkc->fk", mesh.face_normals(), normals[idx])).mean(1)
 
 
 def refine_vertices(
@@ -76,16 +119,38 @@ def refine_vertices(
     return np.clip(snap_to_points(v, points, cfg.snap_neighbours), -0.5, 0.5)
 
 
-def close_surface(mesh: PolyMesh, cfg: GenerateConfig) -> PolyMesh:
-    """``mesh`` with its short boundary loops closed (module docstring), when
-    ``cfg.close_holes``; its vertices are unchanged."""
+def close_surface(
+    mesh: PolyMesh,
+    cfg: GenerateConfig,
+    points: np.ndarray | None = None,
+    normals: np.ndarray | None = None,
+) -> PolyMesh:
+    """``mesh`` made into a surface (module docstring), when ``cfg.close_holes``: with the
+    condition ``points`` (and their ``normals``, estimated when None) the faces whose
+    `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first; then the
+    faces that cut another face, then the holes are closed and, ``cfg.regrow_rounds``
+    times, reopened where a fold blocks their fill (`lato2.edit.merge.repair`); last, with
+    the points, ``cfg.normal_flip_passes`` passes of `normal_flips`. The vertices are
+    unchanged."""
     if not cfg.close_holes or not mesh.num_faces:
         return mesh
     v, polys = mesh.vertices, [np.asarray(p, np.int64) for p in mesh.polygons()]
+    p = None if points is None else np.asarray(points, np.float64).reshape(-1, 3)
+    guided = p is not None and len(p) > 0
+    nrm = point_normals(p, normals, cfg.snap_neighbours) if guided else None
+    if guided and cfg.min_normal_agreement > 0:
+        score = normal_agreement(mesh, p, nrm, cfg.snap_neighbours)
+        polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
     every = np.ones(len(v), bool)
     new, fill = repair(
-        v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting
+        v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting,
+        regrow=cfg.regrow_rounds,
+    )  # fmt: skip
+    out = (
+        mesh
+        if not fill and len(new) == mesh.num_faces
+        else PolyMesh.from_polygons(v, [*new, *fill])
     )
-    if not fill and len(new) == len(polys):
-        return mesh
-    return PolyMesh.from_polygons(v, [*new, *fill])
+    if guided and cfg.normal_flip_passes > 0:
+        out = normal_flips(out, p, nrm, cfg.snap_neighbours, cfg.normal_flip_passes)
+    return out

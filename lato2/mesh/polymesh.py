@@ -94,6 +94,25 @@ class PolyMesh:
         keys = np.unique(e[:, 0] * nv + e[:, 1])  # 1-D unique on int64 keys: fast, same order
         return np.stack([keys // nv, keys % nv], axis=1)
 
+    def face_normals(self) -> np.ndarray:
+        """[F,3] unit Newell normal of each polygon, by its winding (zero where degenerate):
+        the plane a non-planar quad or n-gon leans in, not that of one of its triangles."""
+        he = self.half_edges()
+        if not len(he):
+            return np.zeros((0, 3))
+        v = np.asarray(self.vertices, np.float64)
+        cr = np.cross(v[he[:, 0]], v[he[:, 1]])
+        s = np.add.reduceat(cr, self.face_offsets[:-1], axis=0)
+        norm = np.linalg.norm(s, axis=1, keepdims=True)
+        return s / np.where(norm > 0, norm, 1.0)
+
+    def face_centroids(self) -> np.ndarray:
+        """[F,3] mean of each polygon's corners."""
+        if not self.num_faces:
+            return np.zeros((0, 3))
+        v = np.asarray(self.vertices, np.float64)[self.face_index]
+        return np.add.reduceat(v, self.face_offsets[:-1], axis=0) / self.face_size[:, None]
+
     def triangulate(self) -> tuple[np.ndarray, np.ndarray]:
         """Fan triangulation: (triangles [T,3] int64, polygon id per triangle [T] int64)."""
         fs = self.face_size
@@ -142,3 +161,15 @@ class PolyMesh:
         """
         verts, inv = np.unique(self.vertices, axis=0, return_inverse=True)
         return PolyMesh(verts, inv.reshape(-1)[self.face_index], self.face_size)
+
+    def without_unused(self) -> PolyMesh:
+        """The vertices that no face uses dropped, the rest in their order (a mesh with no
+        face comes back as it is: its vertices are all it has)."""
+        if not self.num_faces:
+            return self
+        used = np.zeros(self.num_vertices, bool)
+        used[self.face_index] = True
+        if used.all():
+            return self
+        new_id = np.cumsum(used) - 1
+        return PolyMesh(self.vertices[used], new_id[self.face_index], self.face_size)

@@ -37,14 +37,11 @@ def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
     edges), so the edges split into closed walks; a walk that comes back to a vertex it has
     passed (a vertex where loops touch) gives that sub-loop off at once, so every loop is
     simple. At such a vertex the edge leaving along the winding is taken first."""
-    count: dict[tuple[int, int], int] = defaultdict(int)
-    half = []
-    for p in polygons:
-        p = np.asarray(p, np.int64)
-        for a, b in zip(p.tolist(), np.roll(p, -1).tolist(), strict=True):
-            count[(min(a, b), max(a, b))] += 1
-            half.append((a, b))
-    edges = [(a, b) for a, b in half if a != b and count[(min(a, b), max(a, b))] == 1]
+    he = half_edges(polygons)
+    n = int(he.max()) + 1 if len(he) else 1
+    key = he.min(1) * n + he.max(1)
+    _, inv, count = np.unique(key, return_inverse=True, return_counts=True)
+    edges = [(a, b) for a, b in he[(count[inv] == 1) & (he[:, 0] != he[:, 1])].tolist()]
     at: dict[int, list[int]] = defaultdict(list)  # vertex -> its boundary edges, leaving first
     for k, (a, b) in enumerate(edges):
         at[a].insert(0, k)
@@ -135,13 +132,22 @@ def fill_loop(
     return _triangulate(x, loop, allowed) or []
 
 
+def half_edges(polygons: Sequence[np.ndarray]) -> np.ndarray:
+    """``[sum sides, 2]`` each polygon's directed edges ``a -> b`` in winding order, polygons
+    concatenated (one vectorised pass, whatever the polygons' sizes)."""
+    if not len(polygons):
+        return np.zeros((0, 2), np.int64)
+    flat = np.concatenate([np.asarray(q, np.int64).reshape(-1) for q in polygons])
+    size = np.fromiter((len(q) for q in polygons), np.int64, len(polygons))
+    start = np.repeat(np.cumsum(size) - size, size)
+    pos = np.arange(len(flat)) - start
+    return np.stack([flat, flat[start + (pos + 1) % np.repeat(size, size)]], 1)
+
+
 def polygon_edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
     """Each polygon's edges in winding order, polygons concatenated, as undirected keys
     ``min * V + max`` (repeats kept: a count per key is the number of faces on the edge)."""
-    if not len(polygons):
-        return np.zeros(0, np.int64)
-    p = [np.asarray(q, np.int64) for q in polygons]
-    e = np.concatenate([np.stack([q, np.roll(q, -1)], 1) for q in p])
+    e = half_edges(polygons)
     return e.min(1) * num_vertices + e.max(1)
 
 
@@ -230,12 +236,12 @@ def close_holes(
 
 def _quad_neighbours(polygons: Sequence[np.ndarray], n: int) -> dict[int, bool]:
     """Edge key ``min * n + max`` -> whether a polygon of four or more sides has it."""
-    out: dict[int, bool] = {}
-    for p in polygons:
-        big = len(p) >= 4
-        for k in polygon_edge_keys([p], n).tolist():
-            out[k] = out.get(k, False) or big
-    return out
+    key = polygon_edge_keys(polygons, n)
+    big = np.repeat([len(p) >= 4 for p in polygons], [len(p) for p in polygons])
+    uniq, inv = np.unique(key, return_inverse=True)
+    has = np.zeros(len(uniq), bool)
+    np.logical_or.at(has, inv, big)
+    return dict(zip(uniq.tolist(), has.tolist(), strict=True))
 
 
 def _bridge_parts(v: np.ndarray, loops: list[np.ndarray], parts: np.ndarray) -> list[np.ndarray]:
