@@ -202,3 +202,17 @@ def test_normal_flips_turn_a_pair_toward_the_condition_and_keep_the_rest() -> No
     assert normal_flips(across, pts, nrm, passes=0) is across
     quad = PolyMesh.from_polygons(across.vertices, [[0, 1, 2, 3]])
     assert normal_flips(quad, pts, nrm) is quad  # quads are left alone
+
+
+def test_snapping_with_normals_keeps_a_thin_part_two_sided() -> None:
+    # a plate 0.02 thick, sampled on both sides: the 8 nearest points of a vertex lie on
+    # both, so their plane is the mid-plane, inside the plate; the normals tell them apart
+    g = np.linspace(-0.2, 0.2, 9)
+    xy = np.array([[x, y] for x in g for y in g])
+    top, bottom = np.c_[xy, np.full(len(xy), 0.01)], np.c_[xy, np.full(len(xy), -0.01)]
+    pts = np.concatenate([top, bottom])
+    nrm = np.concatenate([np.tile([0, 0, 1.0], (len(xy), 1)), np.tile([0, 0, -1.0], (len(xy), 1))])
+    v = np.array([[0.02, 0.02, 0.006], [0.02, 0.02, -0.007]])
+    assert np.abs(snap_to_points(v, pts)[:, 2]).max() < 0.002  # PCA: the mid-plane
+    s = snap_to_points(v, pts, normals=nrm)
+    assert np.allclose(s[:, 2], [0.01, -0.01]) and np.allclose(s[:, :2], v[:, :2])

@@ -119,7 +119,7 @@ def generate_parts(
             models.vflow, models.vvae, models.vflow_stats, local, nrm, num_vertices, sampler,
             f"{key}/part{j}", oversample=params.generate.vertex_oversample,
         )  # fmt: skip
-        v = refine_vertices(v, num_vertices, local, params.generate, sampler.count_decode)
+        v = refine_vertices(v, num_vertices, local, params.generate, sampler.count_decode, nrm)
         say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
         pieces.append(v)
         frames.append(frame)

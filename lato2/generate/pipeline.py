@@ -116,7 +116,8 @@ def generate(
         models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
         sampler, key, structure_points=src, oversample=g.vertex_oversample,
     )  # fmt: skip
-    v = refine_vertices(v, num_vertices, points, g, sampler.count_decode).astype(np.float32)
+    v = refine_vertices(v, num_vertices, points, g, sampler.count_decode, normals)
+    v = v.astype(np.float32)
     seconds["vertices"] = time.perf_counter() - t0
     say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
     if len(v) < 3:

@@ -62,16 +62,42 @@ def local_planes(points: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.nd
     return centre, vecs[:, :, 0]  # eigh sorts ascending: the direction of least spread
 
 
-def snap_to_points(vertices: np.ndarray, points: np.ndarray, k: int = 8) -> np.ndarray:
+def snap_to_points(
+    vertices: np.ndarray,
+    points: np.ndarray,
+    k: int = 8,
+    normals: np.ndarray | None = None,
+    facing: float = 0.7,
+) -> np.ndarray:
     """Each vertex projected onto the least-squares plane of its ``k`` nearest ``points``
     (`local_planes`). It needs no normals, so a bare XYZ condition works the same; where the
     k points span no plane (a line, one point) the vertex moves onto their mean along the
-    weakest axis only."""
+    weakest axis only.
+
+    With (oriented) ``normals``, the plane is that of the nearest points that face the way
+    the nearest one does (cos >= ``facing``): their mean, and their mean normal. On a thin
+    part the k nearest points lie on both sides, and their PCA plane is the mid-plane
+    between them (or across them), which puts the vertex inside the part; near a crease it
+    is a plane between the two faces. The normals tell the sides apart (dev set, 13
+    meshes: |NC| 0.787 -> 0.796, CD-L1 0.0116 -> 0.0108; |cos| instead of cos, which joins
+    the two sides of a thin part again, 0.793 / 0.0111; docs/experiments.md, Session 13)."""
     v = np.asarray(vertices, np.float64).reshape(-1, 3)
     p = np.asarray(points, np.float64).reshape(-1, 3)
     if not len(v) or not len(p):
         return v
-    centre, normal = local_planes(p, v, k)
+    if normals is None:
+        centre, normal = local_planes(p, v, k)
+    else:
+        n = point_normals(p, normals, k)
+        k = min(k, len(p))
+        _, idx = cKDTree(p).query(v, k=k)
+        idx = np.asarray(idx).reshape(len(v), k)
+        nn = n[idx]
+        w = (np.einsum("vkc,vc->vk", nn, nn[:, 0]) >= facing).astype(np.float64)
+        w[:, 0] = 1.0  # the nearest point always counts (even with a zero normal)
+        centre = (p[idx] * w[..., None]).sum(1) / w.sum(1, keepdims=True)
+        normal = (nn * w[..., None]).sum(1)
+        normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     return v - ((v - centre) * normal).sum(1, keepdims=True) * normal
 
 
@@ -107,16 +133,22 @@ def normal_agreement(
 
 
 def refine_vertices(
-    candidates: np.ndarray, n: int, points: np.ndarray, cfg: GenerateConfig, thin_count: bool
+    candidates: np.ndarray,
+    n: int,
+    points: np.ndarray,
+    cfg: GenerateConfig,
+    thin_count: bool,
+    normals: np.ndarray | None = None,
 ) -> np.ndarray:
     """The V-VAE's decoded ``candidates`` made into the T-Flow's input: thinned to ``n``
-    (when ``thin_count``: count control at decoding) and snapped onto ``points``."""
+    (when ``thin_count``: count control at decoding) and snapped onto ``points`` (with their
+    ``normals`` when the condition has them)."""
     v = thin(candidates, n) if thin_count and cfg.vertex_oversample > 1 else candidates
     if not cfg.snap:
         return np.asarray(v)
     # a plane fitted near the cube's faces can carry a vertex just past them (0.5001 on
     # a dev mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
-    return np.clip(snap_to_points(v, points, cfg.snap_neighbours), -0.5, 0.5)
+    return np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
 
 
 def close_surface(
