@@ -188,9 +188,28 @@ def repair(
         loops = close_holes(vertices, faces, region, parts, max_hole_edges, bridge, quads)
         return clean_fills(vertices, faces, loops, fill_unit)
 
+    def blocking(faces: list[np.ndarray]) -> np.ndarray:
+        """``[len(faces)]``: the ``faces`` (never ``kept``) with a corner on an open loop that
+        the loop's fill, put in place, makes self-intersecting (pymeshlab's test)."""
+        every = [*kept, *faces]
+        out = np.zeros(len(faces), bool)
+        loops = [lp for lp in boundary_loops(every) if len(lp) <= max_hole_edges]
+        loops = [lp for lp in loops if region[lp].any()]
+        if not loops:
+            return out
+        fills = close_holes(vertices, every, region, parts, max_hole_edges, False, quads)
+        tris = [t for f in fills for t in f]
+        if not tris:
+            return out
+        hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*every, *tris]))
+        rim = np.zeros(len(vertices), bool)
+        rim[np.concatenate(loops)] = True
+        on_rim = np.array([bool(rim[p].any()) for p in faces], bool)
+        return hit[len(kept) : len(every)] & on_rim
+
     fill = close([*kept, *new])
     for _ in range(regrow):
-        drop = _blocking(vertices, kept, [*new, *fill], region, parts, max_hole_edges, quads)
+        drop = blocking([*new, *fill])
         if not drop.any():
             break
         m = len(new)
@@ -198,34 +217,6 @@ def repair(
         fill = [p for p, d in zip(fill, drop[m:], strict=True) if not d]
         fill += close([*kept, *new, *fill])
     return new, fill
-
-
-def _blocking(
-    vertices: np.ndarray,
-    kept: list[np.ndarray],
-    faces: list[np.ndarray],
-    region: np.ndarray,
-    parts: np.ndarray | None,
-    max_hole_edges: int,
-    quads: bool,
-) -> np.ndarray:
-    """``[len(faces)]`` bool: the ``faces`` (never ``kept``) with a corner on an open loop
-    that the loop's fill, put in place, makes self-intersecting (pymeshlab's test)."""
-    everything = [*kept, *faces]
-    loops = [
-        lp for lp in boundary_loops(everything) if len(lp) <= max_hole_edges and region[lp].any()
-    ]
-    if not loops:
-        return np.zeros(len(faces), bool)
-    fills = close_holes(vertices, everything, region, parts, max_hole_edges, False, quads)
-    tris = [t for tt in fills for t in tt]
-    if not tris:
-        return np.zeros(len(faces), bool)
-    hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*everything, *tris]))
-    rim = np.zeros(len(vertices), bool)
-    rim[np.concatenate(loops)] = True
-    on_rim = np.array([bool(rim[p].any()) for p in faces], bool)
-    return hit[len(kept) : len(everything)] & on_rim
 
 
 def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarray:
