@@ -21,24 +21,33 @@ from scipy.spatial import cKDTree
 
 from lato2.edit.quality import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.close import half_edges
+from lato2.topology.close import edge_keys, polygon_edge_keys
+
+
+def agreement_at(
+    centroids: np.ndarray, face_normals: np.ndarray, tree: cKDTree, normals: np.ndarray, k: int
+) -> np.ndarray:
+    """``[F]`` mean |cos| between each face's unit normal and the unit ``normals`` of the
+    ``k`` condition points (in ``tree``) nearest its centroid: the score both the flips and
+    `lato2.generate.refine.normal_agreement` use."""
+    _, idx = tree.query(centroids, k=k)
+    idx = np.asarray(idx).reshape(len(centroids), k)
+    return np.abs(np.einsum("fc,fkc->fk", face_normals, normals[idx])).mean(1)
 
 
 def _agreement(v: np.ndarray, t: np.ndarray, tree: cKDTree, normals: np.ndarray, k: int):
-    """Mean |cos| between each triangle's normal and its ``k`` nearest condition normals."""
+    """`agreement_at` of the triangles ``t [T,3]``."""
     a, b, c = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
     n = np.cross(b - a, c - a)
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-15)
-    _, idx = tree.query((a + b + c) / 3.0, k=k)
-    return np.abs(np.einsum("fc,fkc->fk", n, normals[np.asarray(idx).reshape(len(t), k)])).mean(1)
+    return agreement_at((a + b + c) / 3.0, n, tree, normals, k)
 
 
 def _candidates(t: np.ndarray, other_keys: np.ndarray, n: int) -> np.ndarray:
     """``[C,6]`` rows ``(x, y, p, a, b, q)``: triangles x = (a, b, p) and y = (b, a, q) share
     edge a-b (wound against each other: one orientation), which no other face has; the
     flip gives (p, a, q) and (p, q, b)."""
-    he = half_edges(list(t))
-    key = he.min(1) * n + he.max(1)
+    key = polygon_edge_keys(list(t), n)
     order = np.argsort(key, kind="stable")
     ks = key[order]
     uniq, count = np.unique(key, return_counts=True)
@@ -67,8 +76,7 @@ def normal_flips(
     tree, k = cKDTree(points), min(k, len(points))
     t = np.array([q for q, b in zip(polys, is_tri, strict=True) if b], np.int64)
     rest = [q for q, b in zip(polys, is_tri, strict=True) if not b]
-    he_rest = half_edges(rest)
-    other = np.unique(he_rest.min(1) * n + he_rest.max(1)) if rest else np.zeros(0, np.int64)
+    other = edge_keys(rest, n)
     for _ in range(passes):
         c = _candidates(t, other, n)
         if not len(c):
@@ -83,8 +91,7 @@ def normal_flips(
             gain[
                 (np.cross(v[tt[:, 1]] - v[tt[:, 0]], v[tt[:, 2]] - v[tt[:, 0]]) * up).sum(1) <= 0
             ] = 0
-        e = half_edges(list(t))
-        present = set((e.min(1) * n + e.max(1)).tolist()) | set(other.tolist())
+        present = set(polygon_edge_keys(list(t), n).tolist()) | set(other.tolist())
         busy = np.zeros(len(t), bool)
         done = []
         for m in np.argsort(-gain, kind="stable").tolist():

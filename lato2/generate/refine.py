@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
 from lato2.edit.merge import repair
-from lato2.generate.flips import normal_flips
+from lato2.generate.flips import agreement_at, normal_flips
 from lato2.mesh.polymesh import PolyMesh
 from lato2.vflow.condition import farthest_points
 
@@ -126,10 +126,10 @@ def normal_agreement(
     from one side of a thin part to the other) scores low."""
     if not mesh.num_faces or not len(points):
         return np.ones(mesh.num_faces)
-    k = min(k, len(points))
-    _, idx = cKDTree(points).query(mesh.face_centroids(), k=k)
-    idx = np.asarray(idx).reshape(mesh.num_faces, k)
-    return np.abs(np.einsum("fc,fkc->fk", mesh.face_normals(), normals[idx])).mean(1)
+    tree = cKDTree(points)
+    return agreement_at(
+        mesh.face_centroids(), mesh.face_normals(), tree, normals, min(k, len(points))
+    )
 
 
 def refine_vertices(

@@ -13,6 +13,19 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def flat_half_edges(face_index: np.ndarray, face_size: np.ndarray) -> np.ndarray:
+    """[sum(face_size),2] the directed edges (a->b) of polygons stored flat (``face_index``
+    concatenated, ``face_size`` sides each), in winding order; the one implementation that
+    `PolyMesh.half_edges` and `lato2.topology.close.half_edges` share."""
+    a = np.asarray(face_index, np.int64)
+    if not a.size:
+        return np.zeros((0, 2), np.int64)
+    ends = np.cumsum(face_size)
+    nxt = np.arange(a.size) + 1
+    nxt[ends - 1] = ends - np.asarray(face_size)
+    return np.stack([a, a[nxt]], axis=1)
+
+
 @dataclass(frozen=True)
 class PolyMesh:
     vertices: np.ndarray  # [V,3] float64
@@ -77,11 +90,7 @@ class PolyMesh:
 
     def half_edges(self) -> np.ndarray:
         """[sum(face_size),2] directed boundary edges (a->b) of every polygon, in winding order."""
-        a = self.face_index
-        nxt = np.arange(a.size) + 1
-        ends = self.face_offsets[1:] - 1
-        nxt[ends] = self.face_offsets[:-1]
-        return np.stack([a, a[nxt]], axis=1) if a.size else np.zeros((0, 2), np.int64)
+        return flat_half_edges(self.face_index, self.face_size)
 
     def edges(self) -> np.ndarray:
         """Unique undirected polygon edges, int64 [E,2], i<j, sorted lexicographically."""

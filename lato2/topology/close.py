@@ -24,6 +24,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from lato2.mesh.polymesh import flat_half_edges
+
 
 def boundary_loops(polygons: Sequence[np.ndarray]) -> list[np.ndarray]:
     """The simple loops of boundary edges (an edge of one polygon only), each as its vertex
@@ -139,9 +141,7 @@ def half_edges(polygons: Sequence[np.ndarray]) -> np.ndarray:
         return np.zeros((0, 2), np.int64)
     flat = np.concatenate([np.asarray(q, np.int64).reshape(-1) for q in polygons])
     size = np.fromiter((len(q) for q in polygons), np.int64, len(polygons))
-    start = np.repeat(np.cumsum(size) - size, size)
-    pos = np.arange(len(flat)) - start
-    return np.stack([flat, flat[start + (pos + 1) % np.repeat(size, size)]], 1)
+    return flat_half_edges(flat, size)
 
 
 def polygon_edge_keys(polygons: Sequence[np.ndarray], num_vertices: int) -> np.ndarray:
