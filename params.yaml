@@ -333,6 +333,12 @@ generate:
   vertex_oversample: 4
   snap: true
   snap_neighbours: 8
+  # then spread_iterations rounds in which crowded vertices push apart along the surface
+  # (each by spread_step x (local spacing - distance) from each of its spread_neighbours
+  # nearest) and snap again; 0 = off (docs/experiments.md, Session 14)
+  spread_iterations: 3
+  spread_step: 0.5
+  spread_neighbours: 6
   close_holes: true
   max_hole_edges: 256
   fill_unit: triangle  # keep each fill triangle that cuts nothing (or: loop, all or none)

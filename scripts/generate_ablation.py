@@ -2,9 +2,10 @@
 Session 11), on the generate stage's meshes and models.
 
 Rows: the paper's path (the N most probable voxels, no snap, no hole closing); + thinning
-(oversample k, farthest-point sampling to N); + snapping; + hole closing (the default); and a
-model-free reference that skips the V-Flow and the V-VAE: the condition points themselves,
-thinned to N, through the same T-Flow and hole closing. The last row says how much of the
+(oversample k, farthest-point sampling to N); + snapping; + spreading (session 14); + hole
+closing (the default); and a model-free reference that skips the V-Flow and the V-VAE: the
+condition points themselves, thinned to N, through the same refinement, T-Flow and hole
+closing. The last row says how much of the
 result the learned vertex placement gives.
 
     python scripts/generate_ablation.py --store build/samples --models build --out F \
@@ -41,7 +42,8 @@ def main() -> None:
     rows = {
         "paper path": dict(vertex_oversample=1, snap=False, close_holes=False),
         "+ thinning": dict(snap=False, close_holes=False),
-        "+ snapping": dict(close_holes=False),
+        "+ snapping": dict(close_holes=False, spread_iterations=0),
+        "+ spreading": dict(close_holes=False),
         "+ hole closing (default)": {},
         "reference: condition points, no V-Flow": {},
     }

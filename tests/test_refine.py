@@ -14,6 +14,7 @@ from lato2.generate.refine import (
     point_normals,
     refine_vertices,
     snap_to_points,
+    spread,
     thin,
 )
 from lato2.mesh.polymesh import PolyMesh
@@ -63,10 +64,13 @@ def test_refine_vertices_follows_its_params() -> None:
     pts = np.c_[rng.uniform(-0.5, 0.5, (500, 2)), np.zeros(500)]  # the plane z = 0
     paper = GenerateConfig(vertex_oversample=1, snap=False)
     assert np.array_equal(refine_vertices(cand, 40, pts, paper, True), cand)
-    full = GenerateConfig()
+    full = GenerateConfig(spread_iterations=0)
     r = refine_vertices(cand, 40, pts, full, True)
     assert r.shape == (40, 3) and np.abs(r[:, 2]).max() < 1e-12
     assert np.array_equal(r[:, :2], thin(cand, 40)[:, :2])
+    spread_cfg = GenerateConfig(spread_iterations=3)
+    sp = refine_vertices(cand, 40, pts, spread_cfg, True)
+    assert np.array_equal(sp, spread(r, pts, None, 3, spread_cfg.spread_step))
     # count control by the flow alone (no decoded count): nothing to thin, still snapped
     assert len(refine_vertices(cand, 40, pts, full, False)) == len(cand)
     # a slanted cloud in the cube's corner (x + z = 0.9, x and z up to 0.5): a vertex at
@@ -77,6 +81,36 @@ def test_refine_vertices_follows_its_params() -> None:
     low = np.array([[0.5, 0.0, 0.3]])
     assert snap_to_points(low, slant)[0, 0] > 0.54
     assert refine_vertices(low, 1, slant, full, True).max() <= 0.5
+
+
+def _plane_points(n: int = 3000) -> np.ndarray:
+    rng = np.random.default_rng(5)
+    return np.c_[rng.uniform(-0.45, 0.45, (n, 2)), np.zeros(n)]  # the plane z = 0
+
+
+def test_spread_leaves_an_even_set_alone() -> None:
+    g = np.linspace(-0.3, 0.3, 7)
+    grid = np.array([[x, y, 0.0] for x in g for y in g])
+    out = spread(grid, _plane_points(), None, 5)
+    assert np.abs(out - grid).max() < 1e-12  # nobody is closer than the spacing: no move
+
+
+def test_spread_opens_a_clump_and_keeps_the_vertices_on_the_surface() -> None:
+    g = np.linspace(-0.3, 0.3, 7)
+    grid = np.array([[x, y, 0.0] for x in g for y in g])
+    crowd = np.r_[grid, grid[[10, 24]] + [0.004, 0.003, 0.0], grid[[24]]]  # two near, one on top
+    pts = _plane_points()
+    out = spread(crowd, pts, None, 3)
+    assert out.shape == crowd.shape
+    assert np.abs(out[:, 2]).max() < 1e-12  # still on the condition's plane
+    assert _min_gap(crowd) == 0.0 and _min_gap(out) > 0.02  # spacing 0.1: the clump opened
+    # the push ripples out one ring per round, and fades: the vertices three rings away
+    # from both clumps move by under 1% of the spacing
+    far = np.linalg.norm(grid - grid[24], axis=1) > 0.25
+    far &= np.linalg.norm(grid - grid[10], axis=1) > 0.25
+    assert far.sum() > 10 and np.abs(out[: len(grid)][far] - grid[far]).max() < 1e-3
+    assert np.array_equal(spread(crowd, pts, None, 3), out)  # deterministic
+    assert np.array_equal(spread(crowd, pts, None, 0), crowd)  # 0 rounds: off
 
 
 def _open_cube() -> PolyMesh:

@@ -31,6 +31,12 @@ class GenerateConfig(Section):
     vertex_oversample: int = Field(4, ge=1, le=64)
     snap: bool = True
     snap_neighbours: int = Field(8, ge=3, le=64)
+    # after snapping, rounds in which crowded vertices push apart along the condition's
+    # surface (refine.spread: each by spread_step x (local spacing - distance) from each of
+    # its spread_neighbours nearest; 0 = off), needs snap
+    spread_iterations: int = Field(3, ge=0, le=32)
+    spread_step: float = Field(0.5, gt=0.0, le=1.0)
+    spread_neighbours: int = Field(6, ge=1, le=32)
     close_holes: bool = True
     max_hole_edges: int = Field(256, ge=3)
     fill_unit: Literal["loop", "triangle"] = "triangle"  # as edit.fill_unit

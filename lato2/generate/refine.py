@@ -13,6 +13,9 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
 - ``snap``: every vertex moves onto the plane fitted to its nearest condition points
   (`snap_to_points`): the condition cloud is the surface that the mesh must lie on. The
   result is clipped to the cube, the frame of the flows.
+- ``spread_iterations``: vertices closer to a neighbour than the local spacing push apart
+  along the surface and are snapped again (`spread`), so that clumps open up before the
+  T-Flow connects them.
 - ``close_holes``: optionally the faces that lean away from the condition's surface are
   dropped (``min_normal_agreement``: the mean |cos| between a face's normal and those of the
   condition points nearest it; off by default, since their vertices are then on no face),
@@ -101,6 +104,55 @@ def snap_to_points(
     return v - ((v - centre) * normal).sum(1, keepdims=True) * normal
 
 
+def spread(
+    vertices: np.ndarray,
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    iterations: int,
+    step: float = 0.5,
+    neighbours: int = 6,
+    snap_neighbours: int = 8,
+) -> np.ndarray:
+    """``vertices [N,3]`` pushed apart where they crowd, kept on the condition ``points``.
+
+    Each round, a vertex's ``neighbours`` nearest vertices that are closer than its local
+    spacing h (the median of those neighbours' own nearest-vertex distances) push it away by
+    ``step`` x (h - d) each, averaged over the neighbours; then every vertex is snapped onto
+    the condition again (`snap_to_points`). A vertex with no neighbour inside h does not move,
+    so an even set is a fixed point: the step only opens clumps, it does not smooth.
+
+    Why: the V-VAE decodes cell by cell, and snapping projects neighbouring cells' vertices
+    onto one plane, so generated vertex sets have pairs far closer than the set's spacing
+    next to gaps. The T-Flow learnt on artists' vertices, which never crowd like that; it
+    joins such a clump with slivers and folds. On 13 dev meshes, 3 rounds lift |NC| 0.796 ->
+    0.815 and cut the boundary-edge share 0.033 -> 0.023 (docs/experiments.md, Session 14);
+    the plain Laplacian (move to the neighbours' mean) shrinks thin parts and leaves 37% of
+    the vertices on no face. Coincident vertices part along a tangent, the lower index one
+    way and the higher the other, so the result is deterministic."""
+    v = np.asarray(vertices, np.float64).reshape(-1, 3).copy()
+    p = np.asarray(points, np.float64).reshape(-1, 3)
+    k = min(neighbours, len(v) - 1)
+    if iterations <= 0 or k < 1 or not len(p):
+        return v
+    for _ in range(iterations):
+        d, idx = cKDTree(v).query(v, k=k + 1)
+        d, idx = d[:, 1:], idx[:, 1:]
+        h = np.median(d[:, 0][idx], axis=1)
+        away = v[:, None] - v[idx]  # [N,k,3]
+        tiny = d <= 1e-9 * max(float(np.abs(v).max()), 1.0)
+        if tiny.any():  # coincident: part along the local plane's first tangent
+            _, normal = local_planes(p, v, snap_neighbours)
+            tangent = np.cross(normal, np.eye(3)[np.argmin(np.abs(normal), axis=1)])
+            tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+            sign = np.where(idx > np.arange(len(v))[:, None], -1.0, 1.0)
+            away = np.where(tiny[..., None], sign[..., None] * tangent[:, None], away)
+            d = np.where(tiny, 1.0, d)
+        push = np.clip(h[:, None] - np.where(tiny, 0.0, d), 0.0, None) / d
+        v = v + step * (away * push[..., None]).sum(1) / k
+        v = np.clip(snap_to_points(v, p, snap_neighbours, normals), -0.5, 0.5)
+    return v
+
+
 def point_normals(points: np.ndarray, normals: np.ndarray | None, k: int = 8) -> np.ndarray:
     """Unit normals of the condition ``points``: the given ``normals`` where they are finite
     and non-zero, else those of the plane of each point's ``k`` nearest (`local_planes`), so
@@ -142,13 +194,17 @@ def refine_vertices(
 ) -> np.ndarray:
     """The V-VAE's decoded ``candidates`` made into the T-Flow's input: thinned to ``n``
     (when ``thin_count``: count control at decoding) and snapped onto ``points`` (with their
-    ``normals`` when the condition has them)."""
+    ``normals`` when the condition has them), then spread where they crowd (`spread`)."""
     v = thin(candidates, n) if thin_count and cfg.vertex_oversample > 1 else candidates
     if not cfg.snap:
         return np.asarray(v)
     # a plane fitted near the cube's faces can carry a vertex just past them (0.5001 on
     # a dev mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
-    return np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
+    v = np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
+    return spread(
+        v, points, normals, cfg.spread_iterations, cfg.spread_step, cfg.spread_neighbours,
+        cfg.snap_neighbours,
+    )  # fmt: skip
 
 
 def close_surface(
