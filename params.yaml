@@ -350,6 +350,7 @@ generate:
   # (docs/experiments.md, Session 13)
   min_normal_agreement: 0.0
   regrow_rounds: 3
+  centre_fill: true  # then a fan from a new centre vertex closes each hole left, if it cuts nothing
   normal_flip_passes: 4
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
@@ -361,5 +362,6 @@ edit:
   fill_unit: triangle
   drop_self_intersecting: true  # the regenerated faces only; input faces are kept
   regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
+  centre_fill: true  # last, a fan from a new centre vertex closes each hole left, if it cuts nothing
   bridge: false  # join the loops of two inputs into one band before filling
   drop_islands: true  # drop regenerated patches that touch no input face

@@ -292,3 +292,85 @@ def test_attached_drops_regenerated_patches_that_touch_no_input() -> None:
     assert attached(10, kept, [near, chain, far]).tolist() == [True, True, False]
     assert attached(10, kept, []).tolist() == []
     assert attached(10, [], [far]).tolist() == [True]  # no anchor at all
+
+
+def _saddle_hole(h: float = 0.4) -> tuple[np.ndarray, list, np.ndarray]:
+    """A 4-edge hole a b c d on a saddle (a, c at z = 0; b, d at z = h) in a ring of
+    triangles with an 8-edge outer rim, and a closed tetrahedron on each of the hole's
+    diagonals (a-c below, b-d above). Both diagonals are then edges of the mesh, so no
+    triangulation of the hole from its own corners is allowed; a fan from its centroid
+    touches the tetrahedra only at a, b, c, d. The ring is of triangles, so that the hole
+    is no missing quad (`close_holes`'s quad rule)."""
+    inner = np.array([[1, 0, 0], [0, 1, h], [-1, 0, 0], [0, -1, h]], float)
+    corner = 2 * inner * [1, 1, 0.5]
+    mid = 0.6 * (corner + np.roll(corner, -1, axis=0)) * [1, 1, 1 / 1.2]
+    outer = np.stack([corner, mid], 1).reshape(8, 3)  # 4 + 2i: corner i, 5 + 2i: midpoint
+    below = [[0.0, 0.3, -2.0], [0.0, -0.3, -2.0]]  # tetra on a(0)-c(2): apices 12, 13
+    above = [[0.3, 0.0, h + 2.0], [-0.3, 0.0, h + 2.0]]  # tetra on b(1)-d(3): apices 14, 15
+    v = np.concatenate([inner, outer, below, above])
+    ring = []
+    for i in range(4):
+        j, oi, om, oj = (i + 1) % 4, 4 + 2 * i, 5 + 2 * i, 4 + (2 * i + 2) % 8
+        ring += [[i, oi, om], [i, om, j], [j, om, oj]]
+    tet_ac = [[0, 2, 12], [2, 0, 13], [0, 12, 13], [2, 13, 12]]
+    tet_bd = [[1, 3, 14], [3, 1, 15], [1, 14, 15], [3, 15, 14]]
+    faces = [np.array(f) for f in ring + tet_ac + tet_bd]
+    region = np.zeros(len(v), bool)
+    region[:4] = True
+    return v, faces, region
+
+
+def test_centre_fans_close_a_hole_that_no_diagonal_can() -> None:
+    from lato2.edit.merge import centre_fans, repair
+    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.mesh.polymesh import PolyMesh
+    from lato2.topology.close import edge_keys
+
+    v, faces, region = _saddle_hole()
+    assert self_intersecting_faces(PolyMesh.from_polygons(v, faces)) == 0
+    hole = next(lp for lp in boundary_loops(faces) if set(lp.tolist()) == {0, 1, 2, 3})
+    assert fill_loop(v, hole, None, edge_keys(faces, len(v))) == []  # both diagonals taken
+    new, fill = repair(v, faces, [], region, None, 256, regrow=2)
+    assert fill == []  # the closing leaves it open
+    extra, fans = centre_fans(v, faces, region, 256)
+    assert extra.shape == (1, 3) and np.allclose(extra[0], v[:4].mean(0))
+    assert len(fans) == 4 and all(16 in t for t in fans)  # the new vertex is numbered 16
+    closed = PolyMesh.from_polygons(np.r_[v, extra], [*faces, *fans])
+    assert self_intersecting_faces(closed) == 0
+    before = len(boundary_edges(PolyMesh.from_polygons(v, faces)))
+    assert len(boundary_edges(closed)) == before - 4  # the hole's four edges are closed
+    assert all(16 not in e for e in boundary_edges(closed).tolist())
+    # wound against the loop: every directed edge of the closed hole is used once
+    he = closed.half_edges()
+    assert len({tuple(e) for e in he.tolist()}) == len(he)
+    # outside the region, or a loop of 3: left alone
+    assert centre_fans(v, faces, np.zeros(len(v), bool), 256)[1] == []
+    assert centre_fans(v, faces, region, 3)[1] == []
+
+
+def test_centre_fans_refuse_a_fan_that_cuts_a_face() -> None:
+    from lato2.edit.merge import centre_fans
+
+    v, faces, region = _saddle_hole()
+    # a spike standing through the hole's centre, from below to above
+    v = np.concatenate([v, [[0.1, 0.05, -1.0], [-0.1, -0.05, -1.0], [0.0, 0.0, 1.5]]])
+    faces = [*faces, np.array([16, 17, 18])]
+    extra, fans = centre_fans(v, faces, np.r_[region, np.zeros(3, bool)], 256)
+    assert len(extra) == 0 and fans == []
+
+
+def test_close_surface_fans_the_holes_that_its_closing_leaves() -> None:
+    from lato2.config.generate import GenerateConfig
+    from lato2.generate.refine import close_surface
+    from lato2.mesh.polymesh import PolyMesh
+
+    v, faces, _ = _saddle_hole()
+    mesh = PolyMesh.from_polygons(v, faces)
+    cfg = GenerateConfig(max_hole_edges=4)  # the hole; the 8-edge outer rim stays open
+    closed = close_surface(mesh, cfg)
+    assert closed.num_vertices == mesh.num_vertices + 1
+    assert {len(lp) for lp in boundary_loops(closed.polygons())} == {8}
+    assert np.array_equal(closed.vertices[: len(v)], v)  # the given vertices stay as they are
+    off = close_surface(mesh, cfg.model_copy(update={"centre_fill": False}))
+    assert off.num_vertices == mesh.num_vertices
+    assert sorted(len(lp) for lp in boundary_loops(off.polygons())) == [4, 8]

@@ -28,6 +28,10 @@ class EditConfig(Section):
     # after the closing, rounds of: drop the regenerated faces that block an open hole's
     # fill, close again (lato2.edit.merge.repair; 0 = off)
     regrow_rounds: int = Field(3, ge=0, le=16)
+    # last, close each hole still open with a fan from a new vertex at its centroid, when
+    # the fan cuts nothing (lato2.edit.merge.centre_fans: the holes whose every
+    # triangulation needs an existing edge)
+    centre_fill: bool = True
     # join a loop of one input to the nearest loop of another before filling (a band across
     # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
     # whose band cuts the surface (docs/experiments.md, Session 12)

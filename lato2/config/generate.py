@@ -49,6 +49,9 @@ class GenerateConfig(Section):
     # after it, rounds of: drop the faces that block an open hole's fill, close again
     # (lato2.edit.merge.repair; 0 = off)
     regrow_rounds: int = Field(3, ge=0, le=16)
+    # then close each hole still open with a fan from a new vertex at its centroid, when it
+    # cuts nothing (lato2.edit.merge.centre_fans; adds a vertex per closed hole)
+    centre_fill: bool = True
     # then passes of edge flips that turn triangle pairs toward the condition's normals
     # (lato2.generate.flips; 0 = off)
     normal_flip_passes: int = Field(4, ge=0, le=32)

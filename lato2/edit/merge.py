@@ -10,7 +10,9 @@ other face are dropped, and the loops that are still open around the junction ar
 (`lato2.topology.close`); those faces are marked ``filled`` as well as new: the T-Flow's
 faces alone are too sparse at CPU scale to close a seam. A fill triangle is taken only when
 it cuts nothing (pymeshlab's test, `quality.self_intersecting_mask`): a minimum-area fill of
-a long twisted loop can cut through the surface, and a hole is the lesser defect.
+a long twisted loop can cut through the surface, and a hole is the lesser defect. With
+``edit.centre_fill``, a hole that is still open gets a fan from a new vertex at its
+centroid (`centre_fans`), the only vertices an edit adds (numbered after the inputs').
 """
 
 from __future__ import annotations
@@ -219,6 +221,56 @@ def repair(
     return new, fill
 
 
+def centre_fans(
+    vertices: np.ndarray,
+    faces: list[np.ndarray],
+    region: np.ndarray,
+    max_hole_edges: int,
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """New vertices ``[M,3]`` and the triangles that close the holes still open after
+    `repair`, one fan from a new vertex at each hole's centroid (a Steiner point).
+
+    Why: a hole whose every triangulation needs a diagonal that is already an edge of the
+    mesh (it would put that edge in a third face) cannot be closed from its own corners;
+    on stitched seams such loops hold a third to a half of the seam's open edges (dev set,
+    docs/experiments.md, Session 14). A fan from a new vertex adds only new edges. Loops of
+    4 to ``max_hole_edges`` edges that touch ``region`` and pass no corner twice are tried
+    (a 3-loop's fan is its own triangle, split); a fan is taken whole, and only when none of
+    its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts
+    another fan is refused with it) or is degenerate. Fans are wound against their loop, as
+    every fill is. The new vertices are numbered from ``len(vertices)`` in loop order."""
+    v = np.asarray(vertices, np.float64)
+    n = len(v)
+    loops = [
+        lp
+        for lp in boundary_loops(faces)
+        if 4 <= len(lp) <= max_hole_edges and region[lp].any() and len(np.unique(lp)) == len(lp)
+    ]
+    if not loops:
+        return np.zeros((0, 3)), []
+    centres = np.array([v[lp].mean(0) for lp in loops])
+    fans = [
+        np.stack([np.roll(lp, -1), lp, np.full(len(lp), n + k)], 1) for k, lp in enumerate(loops)
+    ]
+    x = np.r_[v, centres]
+    tris = np.concatenate(fans)
+    area = 0.5 * np.linalg.norm(
+        np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]]), axis=1
+    )
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-12) if n else 1.0
+    hit = self_intersecting_mask(PolyMesh.from_polygons(x, [*faces, *tris]))[len(faces) :]
+    bad = hit | (area <= 1e-12 * scale * scale)
+    ends = np.cumsum([len(f) for f in fans])
+    ok = [not bad[e - len(f) : e].any() for f, e in zip(fans, ends, strict=True)]
+    keep = np.flatnonzero(ok)
+    out = [t for k in keep for t in fans[k]]
+    # renumber the kept fans' centres densely after the input vertices
+    remap = np.full(n + len(loops), -1)
+    remap[:n] = np.arange(n)
+    remap[n + keep] = n + np.arange(len(keep))
+    return centres[keep], [remap[t] for t in out]
+
+
 def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarray:
     """``[len(new)]`` bool: the ``new`` faces that are connected (through shared vertices,
     over any faces) to a ``kept`` face. A patch of regenerated faces that touches no input
@@ -284,6 +336,10 @@ def regenerate(
         ok, m = attached(n, kept, [*new, *fill]), len(new)
         new = [p for p, a in zip(new, ok[:m], strict=True) if a]
         fill = [p for p, a in zip(fill, ok[m:], strict=True) if a]
+    if cfg.close_holes and cfg.centre_fill:
+        extra, fans = centre_fans(v, [*kept, *new, *fill], junction, cfg.max_hole_edges)
+        v, fill = np.r_[v, extra], [*fill, *fans]
+        junction = np.r_[junction, np.ones(len(extra), bool)]
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]

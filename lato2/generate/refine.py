@@ -23,7 +23,8 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
   most ``max_hole_edges`` edges are closed with minimum-area triangles
   (`lato2.topology.close`), each triangle kept only if it cuts nothing (``fill_unit``), and
   ``regrow_rounds`` times the faces that block a hole's fill are dropped and the hole is
-  closed again (`lato2.edit.merge.repair`, the step that editing uses); then triangle pairs
+  closed again (`lato2.edit.merge.repair`, the step that editing uses); ``centre_fill``
+  closes what is still open with a fan from a new centre vertex; then triangle pairs
   are flipped toward the condition's normals (``normal_flip_passes``, `lato2.generate.flips`).
 
 `refine_vertices` and `close_surface` apply them as the params say; the monolithic and the
@@ -37,7 +38,7 @@ import torch
 from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
-from lato2.edit.merge import repair
+from lato2.edit.merge import centre_fans, repair
 from lato2.generate.flips import agreement_at, normal_flips
 from lato2.mesh.polymesh import PolyMesh
 from lato2.vflow.condition import farthest_points
@@ -217,8 +218,10 @@ def close_surface(
     condition ``points`` (and their ``normals``, estimated when None) the faces whose
     `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first; then the
     faces that cut another face, then the holes are closed and, ``cfg.regrow_rounds``
-    times, reopened where a fold blocks their fill (`lato2.edit.merge.repair`); last, with
-    the points, ``cfg.normal_flip_passes`` passes of `normal_flips`. The vertices are
+    times, reopened where a fold blocks their fill (`lato2.edit.merge.repair`); with
+    ``cfg.centre_fill`` the holes still open get a fan from a new centre vertex
+    (`lato2.edit.merge.centre_fans`; the only vertices added, after the others); last, with
+    the points, ``cfg.normal_flip_passes`` passes of `normal_flips`. The given vertices are
     unchanged."""
     if not cfg.close_holes or not mesh.num_faces:
         return mesh
@@ -234,6 +237,9 @@ def close_surface(
         v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting,
         regrow=cfg.regrow_rounds,
     )  # fmt: skip
+    if cfg.centre_fill:
+        extra, fans = centre_fans(v, [*new, *fill], every, cfg.max_hole_edges)
+        v, fill = np.r_[v, extra], [*fill, *fans]
     out = (
         mesh
         if not fill and len(new) == mesh.num_faces
