@@ -346,9 +346,9 @@ generate:
   # after the closing, regrow_rounds times drop the faces that block a hole's fill and
   # close again; then normal_flip_passes passes of edge flips toward the condition's
   # normals. min_normal_agreement > 0 first drops the faces that lean off the condition's
-  # surface (mean |cos| below it): |NC| up, but their vertices end on no face, so it is off
-  # (docs/experiments.md, Session 13)
-  min_normal_agreement: 0.0
+  # surface (mean |cos| below it): |NC| up, but vertices can end on no face; 0.4 loses
+  # about 2.5% of them (docs/experiments.md, Session 14); 0 = off
+  min_normal_agreement: 0.4
   regrow_rounds: 3
   centre_fill: true  # then a fan from a new centre vertex closes each hole left, if it cuts nothing
   normal_flip_passes: 4

@@ -6,10 +6,12 @@ scored against the store's mesh: no closing; each loop's fill taken whole or not
 (`fill_unit: loop`); each fill triangle that cuts nothing (`triangle`); + the generated faces
 that cut another face dropped first (`drop_self_intersecting`); + a 4-edge hole among quads
 filled as one quad (`close_holes(quads=True)`, session 12's default); + holes reopened where
-a fold blocks their fill (`generate.regrow_rounds`); + triangle pairs flipped toward the
-condition's normals (`generate.normal_flip_passes`: the default since session 13, i.e.
-`lato2.generate.refine.close_surface` itself); and, not the default, the faces that lean
-off the condition's surface dropped first (`generate.min_normal_agreement: 0.65`).
+a fold blocks their fill (`generate.regrow_rounds`); + the holes still open fanned from a
+new centre vertex (`generate.centre_fill`, session 14); + triangle pairs flipped toward the
+condition's normals (`generate.normal_flip_passes`, session 13); + the faces that lean off
+the condition's surface dropped first (`generate.min_normal_agreement: 0.4`, session 14:
+the default, i.e. `lato2.generate.refine.close_surface` itself); and, instead, the same
+filter at 0.65.
 
     python scripts/close_ablation.py --store build/samples --models build --out F [--split all]
 """
@@ -47,9 +49,13 @@ VARIANTS = {
     "triangle unit": dict(unit="triangle", drop=False, quads=False),
     "+ drop crossing faces": dict(unit="triangle", drop=True, quads=False),
     "+ quad holes": dict(unit="triangle", drop=True, quads=True),
-    "+ regrow": dict(lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0}),
-    "+ normal flips (default)": dict(lib={}),
-    "+ normal agreement 0.65": dict(lib={"min_normal_agreement": 0.65}),
+    "+ regrow": dict(
+        lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0, "centre_fill": False}
+    ),
+    "+ centre fans": dict(lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0}),
+    "+ normal flips": dict(lib={"min_normal_agreement": 0.0}),
+    "+ normal agreement 0.4 (default)": dict(lib={}),
+    "normal agreement 0.65 instead": dict(lib={"min_normal_agreement": 0.65}),
 }
 
 

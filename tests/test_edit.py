@@ -211,3 +211,24 @@ def test_new_faces_are_marked_by_face_group_and_colour(tmp_path: Path) -> None:
     assert load_mesh(tmp_path / "m.ply").num_faces == 8  # fan triangles
     with pytest.raises(ValueError):
         save_marked(tmp_path / "m.obj", mesh, np.array([True, False, False, False]))
+
+
+def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: Models) -> None:
+    from test_close import _saddle_hole
+
+    from lato2.edit.merge import regenerate
+
+    v, faces, region = _saddle_hole()  # every fill of the hole needs an existing edge
+    params = parse_params(PARAMS)
+    out = regenerate(v, faces, region, models, params)
+    assert out.mesh.num_vertices == len(v) + 1  # one centre vertex, after the inputs'
+    assert np.array_equal(out.mesh.vertices[: len(v)], v)
+    assert np.allclose(out.mesh.vertices[-1], v[:4].mean(0))
+    assert len(out.junction) == out.mesh.num_vertices and out.junction[-1]
+    assert len(out.new) == len(out.filled) == out.mesh.num_faces
+    polys = [tuple(p.tolist()) for p in out.mesh.polygons()]
+    assert polys[: len(faces)] == [tuple(f.tolist()) for f in faces]  # kept verbatim
+    fans = [p for p, f in zip(polys, out.filled, strict=True) if f and len(v) in p]
+    assert len(fans) == 4
+    off = params.model_copy(update={"edit": params.edit.model_copy(update={"centre_fill": False})})
+    assert regenerate(v, faces, region, models, off).mesh.num_vertices == len(v)

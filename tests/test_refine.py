@@ -187,7 +187,7 @@ def test_normal_agreement_scores_a_flap_low_with_or_without_normals() -> None:
 
 def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     mesh, pts, nrm = _plate_with_flap()
-    # the plate's rim (16 edges) stays open; the filter is off by default
+    # the plate's rim (16 edges) stays open
     cfg = GenerateConfig(max_hole_edges=8, min_normal_agreement=0.65)
     out = close_surface(mesh, cfg, pts, nrm)
     assert out.num_faces == 16 and not any(p.max() >= 25 for p in out.polygons())
@@ -196,7 +196,8 @@ def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     off = cfg.model_copy(update={"min_normal_agreement": 0.0})
     assert close_surface(mesh, off, pts, nrm).num_faces == 17
     assert close_surface(mesh, cfg).num_faces == 17
-    assert GenerateConfig().min_normal_agreement == 0.0
+    # the default threshold drops the flap too (its mean |cos| is far below 0.4)
+    assert close_surface(mesh, GenerateConfig(max_hole_edges=8), pts, nrm).num_faces == 16
 
 
 def test_without_unused_drops_only_the_vertices_no_face_uses() -> None:

@@ -42,10 +42,10 @@ class GenerateConfig(Section):
     fill_unit: Literal["loop", "triangle"] = "triangle"  # as edit.fill_unit
     drop_self_intersecting: bool = True  # as edit.drop_self_intersecting, for every face
     # before the closing, drop the faces whose normal agrees with those of their
-    # snap_neighbours nearest condition points by less than this mean |cos| (0 = off; at
-    # 0.65 |NC| rises but 26% of the dev set's vertices lose every face, docs/experiments.md,
-    # Session 13)
-    min_normal_agreement: float = Field(0.0, ge=0.0, le=1.0)
+    # snap_neighbours nearest condition points by less than this mean |cos| (0 = off). The
+    # higher, the more vertices lose every face: 0.4 costs about 2.5% of them, 0.65 about a
+    # quarter (docs/experiments.md, Sessions 13-14)
+    min_normal_agreement: float = Field(0.4, ge=0.0, le=1.0)
     # after it, rounds of: drop the faces that block an open hole's fill, close again
     # (lato2.edit.merge.repair; 0 = off)
     regrow_rounds: int = Field(3, ge=0, le=16)

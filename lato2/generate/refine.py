@@ -16,9 +16,10 @@ fragments. Three classical steps fix what the flows leave, each a `generate` par
 - ``spread_iterations``: vertices closer to a neighbour than the local spacing push apart
   along the surface and are snapped again (`spread`), so that clumps open up before the
   T-Flow connects them.
-- ``close_holes``: optionally the faces that lean away from the condition's surface are
-  dropped (``min_normal_agreement``: the mean |cos| between a face's normal and those of the
-  condition points nearest it; off by default, since their vertices are then on no face),
+- ``close_holes``: the faces that lean away from the condition's surface are dropped
+  (``min_normal_agreement``: the mean |cos| between a face's normal and those of the
+  condition points nearest it; a low threshold, 0.4, since the vertices of a dropped face
+  can end on no face),
   then the faces that cut another face (``drop_self_intersecting``); boundary loops of at
   most ``max_hole_edges`` edges are closed with minimum-area triangles
   (`lato2.topology.close`), each triangle kept only if it cuts nothing (``fill_unit``), and
