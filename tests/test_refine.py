@@ -198,6 +198,10 @@ def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     assert close_surface(mesh, cfg).num_faces == 17
     # the default threshold drops the flap too (its mean |cos| is far below 0.4)
     assert close_surface(mesh, GenerateConfig(max_hole_edges=8), pts, nrm).num_faces == 16
+    # normals that no face agrees with (here: along the plate) drop nothing, not everything
+    sideways = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
+    assert normal_agreement(mesh, pts, sideways).max() < 0.65
+    assert close_surface(mesh, cfg, pts, sideways).num_faces == 17
 
 
 def test_without_unused_drops_only_the_vertices_no_face_uses() -> None:

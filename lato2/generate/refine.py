@@ -217,7 +217,9 @@ def close_surface(
 ) -> PolyMesh:
     """``mesh`` made into a surface (module docstring), when ``cfg.close_holes``: with the
     condition ``points`` (and their ``normals``, estimated when None) the faces whose
-    `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first; then the
+    `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first (unless that
+    is every face: a mesh that disagrees with the condition everywhere says more about the
+    condition's normals than about the mesh, and no faces at all is the worse output); then the
     faces that cut another face, then the holes are closed and, ``cfg.regrow_rounds``
     times, reopened where a fold blocks their fill (`lato2.edit.merge.repair`); with
     ``cfg.centre_fill`` the holes still open get a fan from a new centre vertex
@@ -232,7 +234,8 @@ def close_surface(
     nrm = point_normals(p, normals, cfg.snap_neighbours) if guided else None
     if guided and cfg.min_normal_agreement > 0:
         score = normal_agreement(mesh, p, nrm, cfg.snap_neighbours)
-        polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
+        if (score >= cfg.min_normal_agreement).any():  # all off: the normals are suspect
+            polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
     every = np.ones(len(v), bool)
     new, fill = repair(
         v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting,
