@@ -14,6 +14,7 @@ from tiny import MESHES, RAW, TINY_PARAMS, tiny_project
 from typer.testing import CliRunner
 
 from lato2.config import Params, parse_params
+from lato2.config.generate import GenerateConfig
 from lato2.generate.evaluate import boundary_edge_share, quad_share
 from lato2.latents.stage import cache_latents
 from lato2.mesh.obj import load_obj
@@ -34,7 +35,10 @@ TFLOW = dict(width=32, heads=2, depth=1, fourier_width=12, cg_channels=8, cg_tok
 def _params() -> Params:
     return parse_params(
         {**TINY_PARAMS, "vflow": VFLOW, "tflow": TFLOW,
-         "generate": {"split": "val", "gallery_meshes": 2, "poisson_depth": 5}}
+         # random-weight flows connect at random, and the agreement filter would drop most
+         # of those faces with their vertices: off, so that the vertex count can be checked
+         "generate": {"split": "val", "gallery_meshes": 2, "poisson_depth": 5,
+                      "min_normal_agreement": 0.0}}
     )  # fmt: skip
 
 
@@ -75,11 +79,20 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     lo, hi = fox.vertices.min(0), fox.vertices.max(0)
     slack = (hi - lo).max() / p.grid.latent_res  # S's cells reach a cell past the points
     assert (out.vertices >= lo - slack).all() and (out.vertices <= hi + slack).all()
-    # a point-cloud condition (NPY) and OBJ output
+    # a point-cloud condition (NPY) and OBJ output, with the default agreement filter (on
+    # random weights the closing may leave no face at all: the file then holds the vertices)
     np.save(tmp_path / "pts.npy", fox.vertices)
-    r = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "pts.npy"),
+    filtered = p.model_copy(update={"generate": p.generate.model_copy(
+        update={"min_normal_agreement": GenerateConfig().min_normal_agreement})})  # fmt: skip
+    pf2 = tmp_path / "params_filtered.yaml"
+    pf2.write_text(yaml.safe_dump(filtered.model_dump(mode="json")))
+    gen2 = ["generate", "--models", str(tmp_path), "--params", str(pf2), "--num-vertices", "60"]
+    r = CliRunner().invoke(app, [*gen2, "--condition", str(tmp_path / "pts.npy"),
                                  "--out", str(tmp_path / "out.obj")])  # fmt: skip
     assert r.exit_code == 0, r.output
+    kept = load_obj(tmp_path / "out.obj")
+    assert 3 <= kept.num_vertices <= 60
+    assert (kept.vertices >= lo - slack).all() and (kept.vertices <= hi + slack).all()
     # one-line errors, nothing written
     (tmp_path / "bad.xyz").write_text("1 2\n3 4\n")
     bad = CliRunner().invoke(app, [*gen, "--condition", str(tmp_path / "bad.xyz"),
