@@ -5,8 +5,7 @@ Rows: the paper's path (the N most probable voxels, no snap, no hole closing); +
 (oversample k, farthest-point sampling to N); + snapping; + spreading (session 14); + hole
 closing (the default); and a model-free reference that skips the V-Flow and the V-VAE: the
 condition points themselves, thinned to N, through the same refinement, T-Flow and hole
-closing. The last row says how much of the
-result the learned vertex placement gives.
+closing. The last row says how much of the result the learned vertex placement gives.
 
     python scripts/generate_ablation.py --store build/samples --models build --out F \
         [--params P] [--split all] [--rows reference,paper]

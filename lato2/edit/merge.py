@@ -26,6 +26,7 @@ from lato2.config import Params
 from lato2.edit.quality import self_intersecting_faces, self_intersecting_mask
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
+from lato2.metrics.sampling import triangle_frames
 from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
@@ -234,17 +235,15 @@ def centre_fans(
     mesh (it would put that edge in a third face) cannot be closed from its own corners;
     on stitched seams such loops hold a third to a half of the seam's open edges (dev set,
     docs/experiments.md, Session 14). A fan from a new vertex adds only new edges. Loops of
-    4 to ``max_hole_edges`` edges that touch ``region`` and pass no corner twice are tried
-    (a 3-loop's fan is its own triangle, split); a fan is taken whole, and only when none of
+    4 to ``max_hole_edges`` edges that touch ``region`` are tried (a 3-loop's fan is its own
+    triangle, split); a fan is taken whole, and only when none of
     its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts
     another fan is refused with it) or is degenerate. Fans are wound against their loop, as
     every fill is. The new vertices are numbered from ``len(vertices)`` in loop order."""
     v = np.asarray(vertices, np.float64)
     n = len(v)
-    loops = [
-        lp
-        for lp in boundary_loops(faces)
-        if 4 <= len(lp) <= max_hole_edges and region[lp].any() and len(np.unique(lp)) == len(lp)
+    loops = [  # simple loops (`boundary_loops`): a fan never repeats an edge
+        lp for lp in boundary_loops(faces) if 4 <= len(lp) <= max_hole_edges and region[lp].any()
     ]
     if not loops:
         return np.zeros((0, 3)), []
@@ -254,10 +253,8 @@ def centre_fans(
     ]
     x = np.r_[v, centres]
     tris = np.concatenate(fans)
-    area = 0.5 * np.linalg.norm(
-        np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]]), axis=1
-    )
-    scale = max(float(np.ptp(v, axis=0).max()), 1e-12) if n else 1.0
+    area, _ = triangle_frames(x, tris)
+    scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
     hit = self_intersecting_mask(PolyMesh.from_polygons(x, [*faces, *tris]))[len(faces) :]
     bad = hit | (area <= 1e-12 * scale * scale)
     ends = np.cumsum([len(f) for f in fans])

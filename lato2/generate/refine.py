@@ -140,16 +140,16 @@ def spread(
         d, idx = cKDTree(v).query(v, k=k + 1)
         d, idx = d[:, 1:], idx[:, 1:]
         h = np.median(d[:, 0][idx], axis=1)
-        away = v[:, None] - v[idx]  # [N,k,3]
+        away = v[:, None] - v[idx]  # [N,k,3]; its length is d, the push's divisor
         tiny = d <= 1e-9 * max(float(np.abs(v).max()), 1.0)
-        if tiny.any():  # coincident: part along the local plane's first tangent
+        if tiny.any():  # coincident: part along the local plane's first tangent (length 1)
             _, normal = local_planes(p, v, snap_neighbours)
             tangent = np.cross(normal, np.eye(3)[np.argmin(np.abs(normal), axis=1)])
             tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
             sign = np.where(idx > np.arange(len(v))[:, None], -1.0, 1.0)
             away = np.where(tiny[..., None], sign[..., None] * tangent[:, None], away)
-            d = np.where(tiny, 1.0, d)
-        push = np.clip(h[:, None] - np.where(tiny, 0.0, d), 0.0, None) / d
+        gap = np.where(tiny, 0.0, d)
+        push = np.clip(h[:, None] - gap, 0.0, None) / np.where(tiny, 1.0, d)
         v = v + step * (away * push[..., None]).sum(1) / k
         v = np.clip(snap_to_points(v, p, snap_neighbours, normals), -0.5, 0.5)
     return v
