@@ -357,11 +357,16 @@ generate:
 edit:
   radius_scale: 2.0
   rings: 1
+  rim_gap: 0.25  # facing rims (open loops within 0.25 x the smaller one's size) join the junction
+  drop_repeated_faces: true  # stitching drops polygons that repeat another's corners
+  hold_together: retry  # off | retry | always: keep junction faces that hold an input's pieces on
+  reattach: join  # off | join | fits: put back dropped input faces that reconnect a piece
   close_holes: true
   max_hole_edges: 256
   fill_unit: triangle
   drop_self_intersecting: true  # the regenerated faces only; input faces are kept
   regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
+  refill_plain: true  # each closing ends with a plain fill of the loops still open
   centre_fill: true  # last, a fan from a new centre vertex closes each hole left, if it cuts nothing
   bridge: false  # join the loops of two inputs into one band before filling
   drop_islands: true  # drop regenerated patches that touch no input face

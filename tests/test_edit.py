@@ -232,3 +232,37 @@ def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: Models) -> No
     assert len(fans) == 4
     off = params.model_copy(update={"edit": params.edit.model_copy(update={"centre_fill": False})})
     assert regenerate(v, faces, region, models, off).mesh.num_vertices == len(v)
+
+
+def _with_edit(**update: object):
+    params = parse_params(PARAMS)
+    return params.model_copy(update={"edit": params.edit.model_copy(update=update)})
+
+
+def test_stitching_holds_an_input_together_where_the_junction_would_cut_it(
+    models: Models,
+) -> None:
+    from test_stitch_rules import _strip
+
+    from lato2.edit.stitch import seam_score
+
+    a = _strip(12)  # x 0..12, y 0..1; b: a patch just above a's middle
+    b = _strip(2, y0=1.6).with_vertices(_strip(2, y0=1.6).vertices + [5.0, 0.0, 0.0])
+    n = a.num_vertices
+    runs = {
+        hold: stitch([a, b], models, _with_edit(hold_together=hold, rings=0), align="none")
+        for hold in ("off", "always", "retry")
+    }
+    for hold, want in (("off", 2), ("always", 1)):  # a's own faces: cut in two unless held
+        out = runs[hold]
+        assert out.junction[:n].any() and not out.junction[:n].all()
+        own = [p for p, new in zip(out.mesh.polygons(), out.new, strict=True) if not new]
+        own_a = PolyMesh.from_polygons(out.mesh.vertices, [p for p in own if p.max() < n])
+        assert own_a.num_components() == want
+        have = {tuple(p.tolist()) for p in out.mesh.polygons()}
+        away = [p for p in a.polygons() if not out.junction[p].any()]
+        assert away and all(tuple(p.tolist()) in have for p in away)  # kept verbatim
+    off, held = seam_score(runs["off"]), seam_score(runs["always"])
+    pick = "off" if off[0] <= 1 or held >= off else "always"
+    got = [p.tolist() for p in runs["retry"].mesh.polygons()]
+    assert got == [p.tolist() for p in runs[pick].mesh.polygons()]

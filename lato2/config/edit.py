@@ -14,6 +14,21 @@ class EditConfig(Section):
     # grown by `rings` edge rings inside their own input (lato2.edit.region)
     radius_scale: float = Field(2.0, gt=0)
     rings: int = Field(1, ge=0)
+    # the rims (open boundary loops) of two inputs that come within rim_gap x the smaller
+    # rim's diameter of each other join the junction too (lato2.edit.region.facing_rims;
+    # 0 = off)
+    rim_gap: float = Field(0.25, ge=0)
+    # stitching drops the input polygons that repeat another's corners (double-sided
+    # sheets), whose rims would otherwise not read as open (PolyMesh.without_repeated_faces)
+    drop_repeated_faces: bool = True
+    # stitching keeps the fewest junction faces that hold each piece of an input together
+    # (lato2.edit.region.hold_together): "retry" only when the plain stitch leaves more than
+    # one component at the junction, keeping the better of the two (lato2.edit.stitch)
+    hold_together: Literal["off", "retry", "always"] = "retry"
+    # stitching, last: put back the dropped input faces that still fit (no edge in a third
+    # face, cutting nothing): "join" only those that reconnect a piece of an input, "fits"
+    # every one (lato2.edit.merge.reattach)
+    reattach: Literal["off", "join", "fits"] = "join"
     # after the T-Flow's faces: fill the boundary loops that touch the regenerated vertices
     # (stitching: loops of two inputs are bridged first), minimum-area triangles
     # (lato2.topology.close); loops longer than max_hole_edges stay open
@@ -32,6 +47,9 @@ class EditConfig(Section):
     # the fan cuts nothing (lato2.edit.merge.centre_fans: the holes whose every
     # triangulation needs an existing edge)
     centre_fill: bool = True
+    # each closing ends with a plain fill (no preference across parts, no quads) of the
+    # loops still open (lato2.edit.merge.repair)
+    refill_plain: bool = True
     # join a loop of one input to the nearest loop of another before filling (a band across
     # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
     # whose band cuts the surface (docs/experiments.md, Session 12)

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
+from lato2.config.edit import EditConfig
 from lato2.edit.quality import self_intersecting_faces, self_intersecting_mask
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
@@ -169,6 +170,7 @@ def repair(
     bridge: bool = False,
     quads: bool = True,
     regrow: int = 0,
+    refill_plain: bool = False,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
     (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
@@ -182,14 +184,24 @@ def repair(
     every fill of it cuts a face next to it (a fold or flap of generated faces lies over
     it), so the new and fill faces on its rim that its fill would cut are dropped and the
     larger hole is closed again. Only those faces go, not the whole rim: dropping every face
-    around a hole (session 12) let the fills cut across the shape."""
+    around a hole (session 12) let the fills cut across the shape.
+
+    With ``parts`` and ``refill_plain``, each closing ends with a second, plain fill (no
+    preference across parts, no quads) of the loops that are still open: the preferred
+    band or quad of a loop can cut a face where its plain triangulation cuts nothing.
+    Most of the stitched seams' last open loops were such (dev set, Session 15)."""
     if drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
 
     def close(faces: list[np.ndarray]) -> list[np.ndarray]:
         loops = close_holes(vertices, faces, region, parts, max_hole_edges, bridge, quads)
-        return clean_fills(vertices, faces, loops, fill_unit)
+        out = clean_fills(vertices, faces, loops, fill_unit)
+        if parts is not None and refill_plain:  # what the fills across parts left open
+            every = [*faces, *out]
+            loops = close_holes(vertices, every, region, None, max_hole_edges, False, False)
+            out += clean_fills(vertices, every, loops, fill_unit)
+        return out
 
     def blocking(faces: list[np.ndarray]) -> np.ndarray:
         """``[len(faces)]``: the ``faces`` (never ``kept``) with a corner on an open loop that
@@ -289,6 +301,79 @@ def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarra
     return anchored[label[len(kept) : len(faces)]]  # the face nodes; vertex nodes follow
 
 
+def vertex_components(n: int, faces: list[np.ndarray]) -> np.ndarray:
+    """``[n]`` component label of each vertex over the polygons' edges (a vertex on no face
+    is its own component)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    he = np.array([[a, b] for p in faces for a, b in zip(p, np.roll(p, -1), strict=True)])
+    he = he.reshape(-1, 2)
+    g = coo_matrix((np.ones(len(he)), (he[:, 0], he[:, 1])), shape=(n, n))
+    return connected_components(g, directed=False)[1]
+
+
+def reattach(
+    vertices: np.ndarray, faces: list[np.ndarray], spare: list[np.ndarray], join_only: bool
+) -> list[np.ndarray]:
+    """The ``spare`` polygons (input faces the edit dropped) that go back: each puts no edge
+    in a third face and cuts nothing; with ``join_only`` only those that join two
+    components of the mesh (a piece of an input that the dropped faces alone held on)."""
+    n = len(vertices)
+    out: list[np.ndarray] = []
+    spare = list(spare)
+    for _ in range(16):
+        every = [*faces, *out]
+        keys, counts = np.unique(polygon_edge_keys(every, n), return_counts=True)
+        use = dict(zip(keys.tolist(), counts.tolist(), strict=True))
+        used = np.zeros(n, bool)
+        if every:
+            used[np.concatenate(every)] = True
+        label = vertex_components(n, every)
+        take, rest = [], []
+        for p in spare:
+            ek = polygon_edge_keys([p], n).tolist()
+            fits = all(use.get(k, 0) < 2 for k in ek)
+            joins = len(np.unique(label[p[used[p]]])) >= 2
+            if fits and (joins or not join_only):
+                for k in ek:
+                    use[k] = use.get(k, 0) + 1
+                take.append(p)
+            else:
+                rest.append(p)
+        if not take:
+            break
+        hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*every, *take]))
+        hit = hit[len(every) :]
+        good = [p for p, h in zip(take, hit, strict=True) if not h]
+        if not good:
+            break
+        out += good
+        spare = rest + [p for p, h in zip(take, hit, strict=True) if h]
+    return out
+
+
+def reclose(
+    vertices: np.ndarray,
+    kept: list[np.ndarray],
+    new: list[np.ndarray],
+    fill: list[np.ndarray],
+    region: np.ndarray,
+    parts: np.ndarray | None,
+    cfg: EditConfig,
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """`repair` once more over faces that already went through it (``new`` and ``fill``
+    may lose faces to the regrow, never to the self-intersection drop), the fills told
+    apart from the T-Flow's faces as before."""
+    was_fill = {tuple(p.tolist()) for p in fill}
+    faces, more = repair(
+        vertices, kept, [*new, *fill], region, parts, cfg.max_hole_edges, cfg.fill_unit,
+        False, cfg.bridge, regrow=cfg.regrow_rounds, refill_plain=cfg.refill_plain,
+    )  # fmt: skip
+    new = [p for p in faces if tuple(p.tolist()) not in was_fill]
+    return new, [p for p in faces if tuple(p.tolist()) in was_fill] + more
+
+
 def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
@@ -300,6 +385,7 @@ def regenerate(
     key: str = "edit",
     bridge: np.ndarray | None = None,
     parts: np.ndarray | None = None,
+    spare: list[np.ndarray] | None = None,
 ) -> Edit:
     """The mesh of ``vertices`` (any frame: normalised here for the flow) with the ``kept``
     polygons and new faces over the ``junction`` vertices (module docstring); ``parts``: the
@@ -328,11 +414,19 @@ def regenerate(
         new, fill = repair(
             v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
             cfg.drop_self_intersecting, cfg.bridge, regrow=cfg.regrow_rounds,
+            refill_plain=cfg.refill_plain,
         )  # fmt: skip
+    changed = False
     if cfg.drop_islands:
         ok, m = attached(n, kept, [*new, *fill]), len(new)
         new = [p for p, a in zip(new, ok[:m], strict=True) if a]
         fill = [p for p, a in zip(fill, ok[m:], strict=True) if a]
+        changed = not ok.all()
+    if spare and cfg.reattach != "off":
+        back = reattach(v, [*kept, *new, *fill], spare, cfg.reattach == "join")
+        kept, changed = [*kept, *back], changed or bool(back)
+    if changed and cfg.close_holes:  # both open loops of their own: close those too
+        new, fill = reclose(v, kept, new, fill, junction, parts, cfg)
     if cfg.close_holes and cfg.centre_fill:
         extra, fans = centre_fans(v, [*kept, *new, *fill], junction, cfg.max_hole_edges)
         v, fill = np.r_[v, extra], [*fill, *fans]

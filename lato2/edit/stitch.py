@@ -8,7 +8,15 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.edit.merge import Edit, Models, regenerate
-from lato2.edit.region import concat, face_vertex_any, polygons_of, stitch_junction
+from lato2.edit.quality import boundary_edges, components_touching
+from lato2.edit.region import (
+    concat,
+    face_vertex_any,
+    facing_rims,
+    hold_together,
+    polygons_of,
+    stitch_junction,
+)
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 
@@ -46,17 +54,46 @@ def stitch(
     """Stitch ``meshes`` (`region.stitch_junction` decides the junction; ``radius_scale``
     and ``rings`` default to ``params.edit``'s). By default the faces touching the junction
     are regenerated; ``keep_internal`` keeps every input face and adds only the new faces
-    that bridge two inputs."""
+    that bridge two inputs.
+
+    With ``edit.hold_together: retry``, a stitch that leaves more than one component at the
+    junction (a thin part of an input whose only faces to the rest were regenerated, and
+    whose new faces attach to it alone) is run again with those faces kept
+    (`region.hold_together`), and the better of the two by `seam_score` is returned.
+    Holding them every time (``always``) blocks some fills: on the dev set it left more
+    seam edges open (docs/experiments.md, Session 15)."""
     cfg = params.edit
     radius_scale = cfg.radius_scale if radius_scale is None else radius_scale
     rings = cfg.rings if rings is None else rings
     if len(meshes) < 2:
         raise ValueError("stitch needs at least two meshes")
     union, part = concat(align_meshes(meshes, align))
-    junction = stitch_junction(union.vertices, part, union.edges(), radius_scale, rings)
+    if cfg.drop_repeated_faces:
+        union, _ = union.without_repeated_faces()
+    rims = facing_rims(union.vertices, union.polygons(), part, cfg.rim_gap)
+    junction = stitch_junction(union.vertices, part, union.edges(), radius_scale, rings, rims)
     drop = np.zeros(union.num_faces, bool) if keep_internal else face_vertex_any(union, junction)
-    kept = polygons_of(union, ~drop)
     bridge = part if keep_internal else None
-    return regenerate(
-        union.vertices, kept, junction, models, params, steps, seed, "stitch", bridge, part
-    )
+
+    def run(drop: np.ndarray) -> Edit:
+        return regenerate(
+            union.vertices, polygons_of(union, ~drop), junction, models, params, steps, seed,
+            "stitch", bridge, part, polygons_of(union, drop),
+        )  # fmt: skip
+
+    held = hold_together(union, drop) if cfg.hold_together != "off" else drop
+    if cfg.hold_together == "always" or not (held != drop).any():
+        return run(held)
+    first = run(drop)
+    if seam_score(first)[0] <= 1:
+        return first
+    second = run(held)
+    return second if seam_score(second) < seam_score(first) else first
+
+
+def seam_score(edit: Edit) -> tuple[int, int]:
+    """(components that hold a junction vertex, boundary edges with a junction end): how
+    far a stitch is from one closed piece at the seam, for choosing between two tries."""
+    seam = boundary_edges(edit.mesh)
+    open_edges = int((edit.junction[seam[:, 0]] | edit.junction[seam[:, 1]]).sum())
+    return components_touching(edit.mesh, edit.junction), open_edges

@@ -171,6 +171,25 @@ class PolyMesh:
         verts, inv = np.unique(self.vertices, axis=0, return_inverse=True)
         return PolyMesh(verts, inv.reshape(-1)[self.face_index], self.face_size)
 
+    def without_repeated_faces(self) -> tuple[PolyMesh, int]:
+        """The mesh with every polygon that repeats an earlier one's corners (in any order or
+        winding) dropped, and how many went.
+
+        Why: double-sided parts repeat each polygon reversed (common in game assets). An edge
+        of such a sheet's rim then has two faces, so it never reads as a boundary edge, and
+        an edit that must close the rim cannot see it."""
+        polys = self.polygons()
+        seen: set[tuple[int, ...]] = set()
+        keep = np.ones(len(polys), bool)
+        for k, p in enumerate(polys):
+            key = tuple(sorted(p.tolist()))
+            keep[k] = key not in seen
+            seen.add(key)
+        if keep.all():
+            return self, 0
+        kept = [p for p, k in zip(polys, keep, strict=True) if k]
+        return PolyMesh.from_polygons(self.vertices, kept), int((~keep).sum())
+
     def without_unused(self) -> PolyMesh:
         """The vertices that no face uses dropped, the rest in their order (a mesh with no
         face comes back as it is: its vertices are all it has)."""
