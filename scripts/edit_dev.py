@@ -8,7 +8,8 @@ do not hold, one connected component, at most --max-vertices; each normalised to
   mesh with the right half of the next. The seam's vertices: the junction and the ends of
   the halves' boundary edges (the same set whatever the junction rule). Reported: the
   components holding a seam vertex (target 1), the boundary edges at the seam (both ends
-  seam vertices) against the halves' boundary edges, self-intersecting faces.
+  seam vertices) against the halves' boundary edges, self-intersecting faces (of the halves
+  also with their repeated faces dropped, as the stitch drops them).
 - Part transformation: the vertices above the 70th percentile of x, rotated 30 degrees
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
   and the share of faces outside the transition region kept verbatim.
@@ -83,6 +84,11 @@ def stitch_row(
         "filled_faces": int(edit.filled.sum()),
         "self_intersecting": self_intersecting_faces(edit.mesh),
         "self_intersecting_halves": self_intersecting_faces(naive_union),
+        # the halves as the stitch sees them: repeated faces (double-sided sheets, which
+        # pymeshlab counts as intersecting) dropped
+        "self_intersecting_halves_unique": self_intersecting_faces(
+            naive_union.without_repeated_faces()[0]
+        ),
     }
 
 
@@ -96,14 +102,20 @@ def main() -> None:
     ap.add_argument("--radius", type=float, default=None, help="junction radius / median edge")
     ap.add_argument("--rings", type=int, default=None, help="junction growth in edge rings")
     ap.add_argument("--no-close", action="store_true", help="edit.close_holes off")
+    ap.add_argument(
+        "--edit", action="append", default=[], metavar="KEY=VALUE",
+        help="override an edit param (repeatable), e.g. --edit hold_together=off",
+    )  # fmt: skip
     ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args()
     params = load_params(args.params)
+    update = dict(kv.split("=", 1) for kv in args.edit)
     if args.no_close:
-        params = params.model_copy(
-            update={"edit": params.edit.model_copy(update={"close_holes": False})}
-        )
+        update["close_holes"] = "false"
+    if update:  # validated like params.yaml: a bad key or value fails here
+        edit = type(params.edit).model_validate({**params.edit.model_dump(), **update})
+        params = params.model_copy(update={"edit": edit})
     models = Models.load(args.tflow, args.tvae)
     meshes = dev_meshes(args.meshes, args.max_vertices)
     names = list(meshes)
