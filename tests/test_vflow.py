@@ -174,8 +174,8 @@ def test_sampler_is_deterministic_per_seed_and_key() -> None:
 @pytest.mark.slow
 def test_loss_falls_when_overfitting_one_latent() -> None:
     """The flow learns one mesh's latent: its Euler sample lands near it (relative error).
-    (The issue's bar, decoded vertex F1 >= 0.95 through a *trained* V-VAE, is not asserted:
-    a random-weight decoder is far more sensitive than the trained one, docs/experiments.md.)"""
+    The issue's bar, decoded vertex F1 >= 0.95 through a trained V-VAE, is
+    `test_vflow_decode.py` (a random-weight decoder is far more sensitive than a trained one)."""
     torch.manual_seed(0)
     m = VFlow(VFlowConfig(**{**TINY, "depth": 2, "width": 64, "cond_dropout": 0.0}))
     x = latent((12,))
