@@ -266,3 +266,15 @@ def test_stitching_holds_an_input_together_where_the_junction_would_cut_it(
     pick = "off" if off[0] <= 1 or held >= off else "always"
     got = [p.tolist() for p in runs["retry"].mesh.polygons()]
     assert got == [p.tolist() for p in runs[pick].mesh.polygons()]
+
+
+def test_stitching_drops_and_counts_repeated_faces(models: Models) -> None:
+    from test_stitch_rules import _strip
+
+    a = _strip(4)
+    doubled = PolyMesh.from_polygons(a.vertices, [*a.polygons(), *(p[::-1] for p in a.polygons())])
+    far = a.with_vertices(a.vertices + [20.0, 0.0, 0.0])  # apart: nothing regenerated
+    out = stitch([doubled, far], models, parse_params(PARAMS), align="none")
+    assert out.repeated == 4 and out.mesh.num_faces == 8 and not out.new.any()
+    kept = stitch([doubled, far], models, _with_edit(drop_repeated_faces=False), align="none")
+    assert kept.repeated == 0 and kept.mesh.num_faces == 12

@@ -55,6 +55,7 @@ class Edit:
     new: np.ndarray  # [F] bool: the regenerated faces (after the kept ones)
     junction: np.ndarray  # [V] bool: the vertices whose latents were sampled
     filled: np.ndarray  # [F] bool: the new faces of the hole closing (after the T-Flow's)
+    repeated: int = 0  # input polygons dropped as repeats of another (stitching)
 
 
 def add_faces(

@@ -57,6 +57,7 @@ def _write(out: Path, edit: Edit) -> dict[str, Any]:
         "new_faces": int(edit.new.sum()),
         "filled_faces": int(edit.filled.sum()),
         "junction_vertices": int(edit.junction.sum()),
+        "repeated_faces_dropped": edit.repeated,
     }
 
 

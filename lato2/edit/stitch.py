@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 
@@ -68,18 +69,20 @@ def stitch(
     if len(meshes) < 2:
         raise ValueError("stitch needs at least two meshes")
     union, part = concat(align_meshes(meshes, align))
+    repeated = 0
     if cfg.drop_repeated_faces:
-        union, _ = union.without_repeated_faces()
+        union, repeated = union.without_repeated_faces()
     rims = facing_rims(union.vertices, union.polygons(), part, cfg.rim_gap)
     junction = stitch_junction(union.vertices, part, union.edges(), radius_scale, rings, rims)
     drop = np.zeros(union.num_faces, bool) if keep_internal else face_vertex_any(union, junction)
     bridge = part if keep_internal else None
 
     def run(drop: np.ndarray) -> Edit:
-        return regenerate(
+        edit = regenerate(
             union.vertices, polygons_of(union, ~drop), junction, models, params, steps, seed,
             "stitch", bridge, part, polygons_of(union, drop),
         )  # fmt: skip
+        return replace(edit, repeated=repeated)
 
     held = hold_together(union, drop) if cfg.hold_together != "off" else drop
     if cfg.hold_together == "always" or not (held != drop).any():
