@@ -64,9 +64,15 @@ def half(mesh: PolyMesh, left: bool) -> PolyMesh:
 
 
 def stitch_row(
-    a: PolyMesh, b: PolyMesh, models: Models, params, radius: float | None, rings: int | None
+    a: PolyMesh,
+    b: PolyMesh,
+    models: Models,
+    params,
+    radius: float | None,
+    rings: int | None,
+    align: str = "none",
 ) -> dict:
-    edit = stitch([a, b], models, params, align="none", radius_scale=radius, rings=rings)
+    edit = stitch([a, b], models, params, align=align, radius_scale=radius, rings=rings)
     cut_a, cut_b = boundary_edges(a), boundary_edges(b)
     near = edit.junction.copy()  # the seam: junction vertices and the cut's boundary vertices
     near[np.r_[cut_a.reshape(-1), cut_b.reshape(-1) + a.num_vertices]] = True
@@ -102,6 +108,7 @@ def main() -> None:
     ap.add_argument("--radius", type=float, default=None, help="junction radius / median edge")
     ap.add_argument("--rings", type=int, default=None, help="junction growth in edge rings")
     ap.add_argument("--no-close", action="store_true", help="edit.close_holes off")
+    ap.add_argument("--align", default="none", help="stitch's --align (none: as cut)")
     ap.add_argument(
         "--edit", action="append", default=[], metavar="KEY=VALUE",
         help="override an edit param (repeatable), e.g. --edit hold_together=off",
@@ -125,8 +132,9 @@ def main() -> None:
         other = meshes[names[(k + 1) % len(names)]]
         for mode, right in (("rejoin", m), ("swap", other)):
             r = stitch_row(
-                half(m, True), half(right, False), models, params, args.radius, args.rings
-            )
+                half(m, True), half(right, False), models, params, args.radius, args.rings,
+                args.align,
+            )  # fmt: skip
             rows["stitch"].append({"mesh": name, "mode": mode, **r})
             print(json.dumps(rows["stitch"][-1]), flush=True)
         if args.no_transform:
