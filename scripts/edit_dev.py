@@ -14,7 +14,7 @@ do not hold, one connected component, at most --max-vertices; each normalised to
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
   and the share of faces outside the transition region kept verbatim.
 
-    python scripts/edit_dev.py --meshes DIR --tflow build/tflow --tvae build/tvae
+    python scripts/edit_dev.py --meshes DIR --tflow build/tflow --tvae build/tvae [--gallery PNG]
 """
 
 from __future__ import annotations
@@ -26,7 +26,8 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import load_params
-from lato2.edit.merge import Models
+from lato2.edit.merge import Edit, Models
+from lato2.edit.plot import edits_png
 from lato2.edit.quality import boundary_edges, components_touching, self_intersecting_faces
 from lato2.edit.region import transition_faces
 from lato2.edit.selection import select_vertices
@@ -71,7 +72,7 @@ def stitch_row(
     radius: float | None,
     rings: int | None,
     align: str = "none",
-) -> dict:
+) -> tuple[dict, Edit]:
     edit = stitch([a, b], models, params, align=align, radius_scale=radius, rings=rings)
     cut_a, cut_b = boundary_edges(a), boundary_edges(b)
     near = edit.junction.copy()  # the seam: junction vertices and the cut's boundary vertices
@@ -95,7 +96,7 @@ def stitch_row(
         "self_intersecting_halves_unique": self_intersecting_faces(
             naive_union.without_repeated_faces()[0]
         ),
-    }
+    }, edit
 
 
 def main() -> None:
@@ -115,6 +116,7 @@ def main() -> None:
     )  # fmt: skip
     ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--gallery", type=Path, default=None, help="PNG of the stitches")
     args = ap.parse_args()
     params = load_params(args.params)
     update = dict(kv.split("=", 1) for kv in args.edit)
@@ -127,15 +129,18 @@ def main() -> None:
     meshes = dev_meshes(args.meshes, args.max_vertices)
     names = list(meshes)
     rows: dict[str, list] = {"stitch": [], "transform": []}
+    pictures: list[tuple[str, Edit]] = []
     for k, name in enumerate(names):
         m = meshes[name]
         other = meshes[names[(k + 1) % len(names)]]
         for mode, right in (("rejoin", m), ("swap", other)):
-            r = stitch_row(
+            r, edit = stitch_row(
                 half(m, True), half(right, False), models, params, args.radius, args.rings,
                 args.align,
             )  # fmt: skip
             rows["stitch"].append({"mesh": name, "mode": mode, **r})
+            pct = 100 * r["seam_boundary_edges"] / max(r["cut_boundary_edges"], 1)
+            pictures.append((f"{name[:24]} {mode}: {pct:.0f}% open", edit))
             print(json.dumps(rows["stitch"][-1]), flush=True)
         if args.no_transform:
             continue
@@ -147,6 +152,9 @@ def main() -> None:
             {"mesh": name, "faces": m.num_faces, "filled_faces": int(edit.filled.sum()), **rep}
         )
         print(json.dumps(rows["transform"][-1]), flush=True)
+    if args.gallery:
+        args.gallery.parent.mkdir(parents=True, exist_ok=True)
+        args.gallery.write_bytes(edits_png(pictures))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(rows, indent=1, sort_keys=True))

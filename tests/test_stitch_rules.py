@@ -110,3 +110,17 @@ def test_reattach_refuses_a_face_whose_edge_has_two_faces() -> None:
     v = np.r_[mesh.vertices, [[1.0, 0.5, 1.0]]]
     faces = [polys[0], flap, polys[2]]
     assert reattach(v, faces, [polys[1]], join_only=True) == []
+
+
+def test_edits_png_is_a_deterministic_png() -> None:
+    from lato2.edit.merge import Edit
+    from lato2.edit.plot import edits_png
+
+    mesh = _strip(3)
+    new = np.array([False, True, False])
+    edit = Edit(mesh, new, np.zeros(mesh.num_vertices, bool), np.zeros(3, bool))
+    png = edits_png([("a", edit), ("b", edit), ("c", edit)])
+    assert png[:8] == b"\x89PNG\r\n\x1a\n" and png == edits_png(
+        [("a", edit), ("b", edit), ("c", edit)]
+    )
+    assert edits_png([])[:8] == b"\x89PNG\r\n\x1a\n"
