@@ -171,6 +171,19 @@ def test_sampler_is_deterministic_per_seed_and_key() -> None:
     assert torch.isfinite(run(0, cfg=2.0)).all()
 
 
+def overfit(model: VFlow, batch: VFlowBatch, steps: int, lr: float = 3e-3) -> list[float]:
+    """``steps`` Adam steps of the flow loss on one batch; the losses."""
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = vflow_loss(model, batch, model.config)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    return losses
+
+
 @pytest.mark.slow
 def test_loss_falls_when_overfitting_one_latent() -> None:
     """The flow learns one mesh's latent: its Euler sample lands near it (relative error).
@@ -181,14 +194,7 @@ def test_loss_falls_when_overfitting_one_latent() -> None:
     x = latent((12,))
     pts, nrm = cloud(1, 64)
     batch = VFlowBatch(["a"], x, torch.tensor([40]), pts, nrm, torch.tensor([64]))
-    opt = torch.optim.Adam(m.parameters(), lr=3e-3)
-    losses = []
-    for _ in range(400):
-        loss = vflow_loss(m, batch, m.config)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(float(loss.detach()))
+    losses = overfit(m, batch, 400)
     assert np.mean(losses[-30:]) < 0.2 * np.mean(losses[:10]), (losses[:5], losses[-5:])
     stats = LatentStats(np.zeros(8, np.float32), np.ones(8, np.float32))
     z = sample_latent(m, stats, x.coords[:, 1:].numpy(), pts[0].numpy(), nrm[0].numpy(),

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from test_vflow import overfit
 from test_vvae import FINE, LATENT, _batch, _model, _store, _train_steps
 
 from lato2.config.vflow import VFlowConfig
@@ -20,7 +21,6 @@ from lato2.data.latent_stats import LatentStats
 from lato2.sparse import SparseTensor
 from lato2.tvae.stage import torch_threads
 from lato2.vflow.data import VFlowBatch, condition_pool
-from lato2.vflow.loss import vflow_loss
 from lato2.vflow.model import VFlow
 from lato2.vflow.sample import sample_latent
 from lato2.vvae.encode import posterior_means
@@ -60,15 +60,8 @@ def test_an_overfit_flows_sample_decodes_to_the_meshs_vertices(tmp_path: Path) -
     batch = VFlowBatch(["a"], x, torch.tensor([n]), pts_t, nrm_t, torch.tensor([len(pts)]))
     torch.manual_seed(0)
     flow = VFlow(VFlowConfig(**FLOW, latent_channels=feats.shape[1]))
-    opt = torch.optim.Adam(flow.parameters(), lr=3e-3)
-    losses = []
     with torch_threads(1):
-        for _ in range(800):
-            loss = vflow_loss(flow, batch, flow.config)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            losses.append(float(loss.detach()))
+        losses = overfit(flow, batch, 800)
     assert np.mean(losses[-50:]) < 0.2 * np.mean(losses[:10])
     z = sample_latent(flow, stats, cells, pts, nrm, n, 24, 0.0, 0, "a")
     s = decode(z)
