@@ -163,6 +163,32 @@ def test_commands_zero_rotation_is_the_input_and_bad_inputs_write_nothing(
     assert "g kept" in (tmp_path / "two.obj").read_text()
 
 
+def test_commands_weld_a_triangle_formats_split_vertices(models: Models, tmp_path: Path) -> None:
+    import trimesh
+
+    from lato2.edit.stage import stitch_files, transform_file
+
+    mesh = normalize(load_obj(FISH))
+    tris, _ = mesh.triangulate()
+    glb = tmp_path / "fish.glb"  # one vertex per triangle corner: every edge a free edge
+    soup = trimesh.Trimesh(
+        mesh.vertices[tris].reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3), process=False
+    )
+    soup.export(glb)
+    common = dict(
+        tflow_dir=tmp_path / "tflow", tvae_dir=tmp_path / "tvae", params=parse_params(PARAMS)
+    )
+    _saved(models, tmp_path)
+    rep = transform_file(glb, "box:-9,-9,0,9,9,9", tmp_path / "t.obj", rotate="z,0", **common)
+    assert rep["merged_vertices"] == 3 * len(tris) - mesh.num_vertices
+    assert rep["input_boundary_edges"] == 0  # the fish is closed once welded
+    far = tmp_path / "far.obj"
+    save_obj(far, mesh.with_vertices(mesh.vertices + [3.0, 0.0, 0.0]))
+    rep = stitch_files([glb, far], tmp_path / "s.obj", align="none", **common)
+    assert rep["merged_vertices"] == 3 * len(tris) - mesh.num_vertices
+    assert rep["new_faces"] == 0 and rep["junction_vertices"] == 0  # apart: nothing to join
+
+
 @pytest.mark.parametrize("k", [1, 2, 4])
 def test_the_partition_covers_every_cell_once_and_the_frames_invert(k: int) -> None:
     from lato2.data.cells import point_cells

@@ -124,3 +124,16 @@ def test_edits_png_is_a_deterministic_png() -> None:
         [("a", edit), ("b", edit), ("c", edit)]
     )
     assert edits_png([])[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_welded_in_order_merges_split_vertices_and_keeps_the_order() -> None:
+    base = _strip(2)  # 6 vertices, 2 quads sharing the edge 2-3
+    polys = base.polygons()
+    split = np.r_[base.vertices, base.vertices[[2, 3]]]  # the second quad gets copies
+    soup = PolyMesh.from_polygons(split, [polys[0], np.array([6, 4, 5, 7])])
+    out, inv = soup.welded_in_order()
+    assert np.array_equal(out.vertices, base.vertices)  # first occurrences, in order
+    assert inv.tolist() == [0, 1, 2, 3, 4, 5, 2, 3]
+    assert [p.tolist() for p in out.polygons()] == [p.tolist() for p in polys]
+    same, ident = base.welded_in_order()
+    assert same is base and ident.tolist() == list(range(6))

@@ -49,6 +49,12 @@ def read_mesh(path: str | Path) -> PolyMesh:
     return mesh
 
 
+def read_welded(path: str | Path) -> tuple[PolyMesh, np.ndarray]:
+    """`read_mesh`, then the vertices at one position merged (`PolyMesh.welded_in_order`:
+    GLB and STL split them at every seam), and each file vertex's index in the result."""
+    return read_mesh(path).welded_in_order()
+
+
 def _write(out: Path, edit: Edit) -> dict[str, Any]:
     save_marked(out, edit.mesh, edit.new)
     return {
@@ -78,9 +84,11 @@ def stitch_files(
         raise ValueError("stitch needs at least two meshes")
     if align not in ALIGNS:
         raise ValueError(f"--align must be one of {', '.join(ALIGNS)}, got {align!r}")
-    meshes = [read_mesh(p) for p in inputs]
+    read = [read_welded(p) for p in inputs]
+    meshes = [m for m, _ in read]
     models = Models.load(tflow_dir, tvae_dir)
-    return _write(out, stitch(meshes, models, params, align, keep_internal, steps, seed))
+    report = _write(out, stitch(meshes, models, params, align, keep_internal, steps, seed))
+    return {**report, "merged_vertices": sum(len(inv) - m.num_vertices for m, inv in read)}
 
 
 def transform_report(mesh: PolyMesh, edit: Edit, naive_mesh: PolyMesh, cross: np.ndarray) -> dict:
@@ -122,10 +130,13 @@ def transform_file(
         raise SelectionError("give exactly one of --rotate AXIS,DEG and --translate X,Y,Z")
     rot = None if rotate is None else parse_rotation(rotate)
     shift = None if translate is None else parse_translation(translate)
-    mesh = read_mesh(mesh_path)
-    sel = select_vertices(select, mesh.vertices)
+    mesh, inv = read_welded(mesh_path)
+    sel = np.zeros(mesh.num_vertices, bool)
+    sel[inv[select_vertices(select, mesh.vertices[inv])]] = True  # ids: are the file's own
+    if sel.all():
+        raise SelectionError(f"selection {select!r} selects every vertex: nothing stays fixed")
     models = Models.load(tflow_dir, tvae_dir)
     edit = transform_part(mesh, sel, models, params, rot, shift, steps, seed)
     report = transform_report(mesh, edit, naive(mesh, sel, rotate=rot, translate=shift),
                               transition_faces(mesh, sel))  # fmt: skip
-    return {**_write(out, edit), **report}
+    return {**_write(out, edit), **report, "merged_vertices": len(inv) - mesh.num_vertices}

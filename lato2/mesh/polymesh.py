@@ -171,6 +171,26 @@ class PolyMesh:
         verts, inv = np.unique(self.vertices, axis=0, return_inverse=True)
         return PolyMesh(verts, inv.reshape(-1)[self.face_index], self.face_size)
 
+    def welded_in_order(self) -> tuple[PolyMesh, np.ndarray]:
+        """Vertices at exactly the same position merged into the first of them, the rest
+        kept in their order, and ``[V]`` each old vertex's new index. A mesh with no such
+        vertices comes back as it is (and the identity).
+
+        Why beside `welded`: an edit's output should keep the input's vertex order, and a
+        triangle format (GLB, STL) splits a vertex at every seam, which leaves each face
+        with free edges, so an edit would see every edge as a rim."""
+        _, first, inv = np.unique(self.vertices, axis=0, return_index=True, return_inverse=True)
+        inv = inv.reshape(-1)
+        if len(first) == self.num_vertices:
+            return self, np.arange(self.num_vertices)
+        order = np.argsort(first)  # unique positions in first-occurrence order
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        new_id = rank[inv]
+        return PolyMesh(
+            self.vertices[first[order]], new_id[self.face_index], self.face_size
+        ), new_id
+
     def without_repeated_faces(self) -> tuple[PolyMesh, int]:
         """The mesh with every polygon that repeats an earlier one's corners (in any order or
         winding) dropped, and how many went.
