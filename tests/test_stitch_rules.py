@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 from test_close import _tube
 
-from lato2.edit.merge import reattach, vertex_components
+from lato2.edit.merge import reattach
+from lato2.edit.quality import vertex_components
 from lato2.edit.region import facing_rims, hold_together
 from lato2.mesh.polymesh import PolyMesh
 
@@ -94,7 +95,7 @@ def test_reattach_puts_back_the_faces_that_rejoin_and_fit() -> None:
     spare = [polys[2]]
     back = reattach(mesh.vertices, faces, spare, join_only=True)
     assert [p.tolist() for p in back] == [polys[2].tolist()]
-    lab = vertex_components(mesh.num_vertices, [*faces, *back])
+    lab = vertex_components(PolyMesh.from_polygons(mesh.vertices, [*faces, *back]))
     assert len(np.unique(lab)) == 1
     # a face that fits but joins nothing goes back only when join_only is off
     whole = [polys[0], polys[1], polys[2], polys[3]]

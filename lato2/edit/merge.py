@@ -24,7 +24,12 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.config.edit import EditConfig
-from lato2.edit.quality import self_intersecting_faces, self_intersecting_mask
+from lato2.edit.quality import (
+    face_components,
+    self_intersecting_faces,
+    self_intersecting_mask,
+    vertex_components,
+)
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sampling import triangle_frames
@@ -288,30 +293,10 @@ def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarra
     face at all there is nothing to anchor to, and every new face counts as attached."""
     if not kept or not new:
         return np.ones(len(new), bool)
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    faces = [*kept, *new]
-    rows = np.concatenate([np.full(len(p), k) for k, p in enumerate(faces)])
-    cols = np.concatenate(faces) + len(faces)  # face -> vertex incidence, one graph
-    size = len(faces) + n
-    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(size, size))
-    _, label = connected_components(g, directed=False)
+    label = face_components(n, [*kept, *new])
     anchored = np.zeros(label.max() + 1, bool)
     anchored[label[: len(kept)]] = True
-    return anchored[label[len(kept) : len(faces)]]  # the face nodes; vertex nodes follow
-
-
-def vertex_components(n: int, faces: list[np.ndarray]) -> np.ndarray:
-    """``[n]`` component label of each vertex over the polygons' edges (a vertex on no face
-    is its own component)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    he = np.array([[a, b] for p in faces for a, b in zip(p, np.roll(p, -1), strict=True)])
-    he = he.reshape(-1, 2)
-    g = coo_matrix((np.ones(len(he)), (he[:, 0], he[:, 1])), shape=(n, n))
-    return connected_components(g, directed=False)[1]
+    return anchored[label[len(kept) :]]
 
 
 def reattach(
@@ -330,7 +315,7 @@ def reattach(
         used = np.zeros(n, bool)
         if every:
             used[np.concatenate(every)] = True
-        label = vertex_components(n, every)
+        label = vertex_components(PolyMesh.from_polygons(vertices, every))
         take, rest = [], []
         for p in spare:
             ek = polygon_edge_keys([p], n).tolist()

@@ -3,6 +3,8 @@ edges and components. Polygons count once, whichever of their fan triangles is h
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from lato2.mesh.polymesh import PolyMesh
@@ -50,14 +52,36 @@ def boundary_edges(mesh: PolyMesh) -> np.ndarray:
     return e[counts == 1]
 
 
-def components_touching(mesh: PolyMesh, vertices: np.ndarray) -> int:
-    """How many connected components of the face graph hold a vertex of the mask."""
+def vertex_components(mesh: PolyMesh) -> np.ndarray:
+    """``[V]`` the connected component of each vertex over the polygons' edges (a vertex on
+    no face is a component of its own)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
     e, n = mesh.edges(), mesh.num_vertices
     g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
-    _, label = connected_components(g, directed=False)
-    used = np.zeros(n, bool)
+    return connected_components(g, directed=False)[1]
+
+
+def face_components(n: int, faces: Sequence[np.ndarray]) -> np.ndarray:
+    """``[len(faces)]`` the connected component of each polygon (over ``n`` vertices) where
+    polygons that share a vertex are connected; labels in order of each component's first
+    polygon."""
+    if not len(faces):
+        return np.zeros(0, np.int64)
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rows = np.concatenate([np.full(len(p), k) for k, p in enumerate(faces)])
+    cols = np.concatenate(faces) + len(faces)  # face -> vertex incidence, one graph
+    size = len(faces) + n
+    g = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(size, size))
+    return connected_components(g, directed=False)[1][: len(faces)]  # face nodes come first
+
+
+def components_touching(mesh: PolyMesh, vertices: np.ndarray) -> int:
+    """How many connected components of the face graph hold a vertex of the mask."""
+    label = vertex_components(mesh)
+    used = np.zeros(mesh.num_vertices, bool)
     used[mesh.face_index] = True
     return int(np.unique(label[np.asarray(vertices, bool) & used]).size)

@@ -21,6 +21,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from lato2.edit.quality import face_components
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import boundary_loops
 
@@ -111,19 +112,14 @@ def hold_together(mesh: PolyMesh, drop: np.ndarray) -> np.ndarray:
             by_vertex[u].append(f)
 
     def face_labels(mask: np.ndarray) -> np.ndarray:
-        """Component of each face in ``mask`` over shared vertices (-1 outside it)."""
+        """Component of each face in ``mask`` over shared vertices, named by its first face
+        (-1 outside the mask)."""
+        idx = np.flatnonzero(mask)
+        comp = face_components(mesh.num_vertices, [polys[f] for f in idx])
+        first = np.full(len(idx), len(polys))
+        np.minimum.at(first, comp, idx)
         label = np.full(len(polys), -1)
-        for f0 in np.flatnonzero(mask):
-            if label[f0] >= 0:
-                continue
-            label[f0], todo = f0, [f0]
-            while todo:
-                f = todo.pop()
-                for u in polys[f].tolist():
-                    for g in by_vertex[u]:
-                        if mask[g] and label[g] < 0:
-                            label[g] = f0
-                            todo.append(g)
+        label[idx] = first[comp]
         return label
 
     piece = face_labels(np.ones(len(polys), bool))

@@ -70,6 +70,12 @@ def select_vertices(spec: str, vertices: np.ndarray) -> np.ndarray:
         mask = np.linalg.norm(v - s[:3], axis=1) <= s[3]
     else:
         mask = _ids(Path(arg), len(v))
+    return require_split(mask, spec)
+
+
+def require_split(mask: np.ndarray, spec: str) -> np.ndarray:
+    """``mask``, or a `SelectionError` when it is empty or whole: neither leaves two parts
+    to join."""
     if not mask.any():
         raise SelectionError(f"selection {spec!r} selects no vertex")
     if mask.all():

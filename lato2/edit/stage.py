@@ -18,7 +18,13 @@ from lato2.edit.io import save_marked
 from lato2.edit.merge import Edit, Models
 from lato2.edit.quality import boundary_edges, self_intersecting_faces, stretched_faces
 from lato2.edit.region import median_edge_length, transition_faces
-from lato2.edit.selection import SelectionError, parse_rotation, parse_translation, select_vertices
+from lato2.edit.selection import (
+    SelectionError,
+    parse_rotation,
+    parse_translation,
+    require_split,
+    select_vertices,
+)
 from lato2.edit.stitch import ALIGNS, stitch
 from lato2.edit.transform import naive, transform_part
 from lato2.mesh.io import MeshFormatError, load_mesh
@@ -133,8 +139,7 @@ def transform_file(
     mesh, inv = read_welded(mesh_path)
     sel = np.zeros(mesh.num_vertices, bool)
     sel[inv[select_vertices(select, mesh.vertices[inv])]] = True  # ids: are the file's own
-    if sel.all():
-        raise SelectionError(f"selection {select!r} selects every vertex: nothing stays fixed")
+    require_split(sel, select)  # merged vertices can make a partial selection whole
     models = Models.load(tflow_dir, tvae_dir)
     edit = transform_part(mesh, sel, models, params, rot, shift, steps, seed)
     report = transform_report(mesh, edit, naive(mesh, sel, rotate=rot, translate=shift),

@@ -84,11 +84,13 @@ def stitch(
         )  # fmt: skip
         return replace(edit, repeated=repeated)
 
-    held = hold_together(union, drop) if cfg.hold_together != "off" else drop
-    if cfg.hold_together == "always" or not (held != drop).any():
-        return run(held)
+    if cfg.hold_together == "always":
+        return run(hold_together(union, drop))
     first = run(drop)
-    if seam_score(first)[0] <= 1:
+    if cfg.hold_together == "off" or seam_score(first)[0] <= 1:
+        return first
+    held = hold_together(union, drop)  # only for a stitch that came out in pieces
+    if not (held != drop).any():
         return first
     second = run(held)
     return second if seam_score(second) < seam_score(first) else first
