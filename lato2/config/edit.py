@@ -52,7 +52,7 @@ class EditConfig(Section):
     refill_plain: bool = True
     # join a loop of one input to the nearest loop of another before filling (a band across
     # a seam that the T-Flow left wholly open); off: it also joins small holes on either side,
-    # whose band cuts the surface (docs/experiments.md, Session 12)
+    # whose band cuts the surface (docs/experiments.md, "Editing with the new closing")
     bridge: bool = False
     # drop the regenerated faces that no path of faces joins to an input face (floating
     # patches at a seam; lato2.edit.merge.attached)

@@ -20,7 +20,8 @@ class GenerateConfig(Section):
     poisson_depth: int = Field(8, ge=4, le=12)  # Screened Poisson octree depth (the anchor)
     # vertex-count control: "decode", the V-VAE keeps the N most probable fine voxels of the
     # V-Flow's latent (VVAE.decode); "flow", only the V-Flow's count embedding c_vn (the
-    # paper), which at CPU scale does not set the count (docs/experiments.md, Session 9)
+    # paper), which at CPU scale does not set the count (docs/experiments.md, "Vertex-count
+    # control at decoding")
     count_control: Literal["decode", "flow"] = "decode"
     num_threads: int = Field(0, ge=0)  # torch CPU threads; 0 = torch default (every core)
     # geometric refinement (lato2/generate/refine.py): with count control at decoding the
@@ -43,8 +44,8 @@ class GenerateConfig(Section):
     drop_self_intersecting: bool = True  # as edit.drop_self_intersecting, for every face
     # before the closing, drop the faces whose normal agrees with those of their
     # snap_neighbours nearest condition points by less than this mean |cos| (0 = off). The
-    # higher, the more vertices lose every face: 0.4 costs about 2.5% of them, 0.65 about a
-    # quarter (docs/experiments.md, Sessions 13-14)
+    # higher, the more vertices lose every face, which the count error pays for (what each
+    # value costs: docs/experiments.md, "The dev set, all 37")
     min_normal_agreement: float = Field(0.4, ge=0.0, le=1.0)
     # after it, rounds of: drop the faces that block an open hole's fill, close again
     # (lato2.edit.merge.repair; 0 = off)

@@ -190,12 +190,13 @@ def repair(
     every fill of it cuts a face next to it (a fold or flap of generated faces lies over
     it), so the new and fill faces on its rim that its fill would cut are dropped and the
     larger hole is closed again. Only those faces go, not the whole rim: dropping every face
-    around a hole (session 12) let the fills cut across the shape.
+    around a hole (an earlier version) let the fills cut across the shape.
 
     With ``parts`` and ``refill_plain``, each closing ends with a second, plain fill (no
     preference across parts, no quads) of the loops that are still open: the preferred
     band or quad of a loop can cut a face where its plain triangulation cuts nothing.
-    Most of the stitched seams' last open loops were such (dev set, Session 15)."""
+    Most of the stitched dev seams' last open loops were such (docs/experiments.md, "The
+    stitching rules, one at a time")."""
     if drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
@@ -251,8 +252,8 @@ def centre_fans(
 
     Why: a hole whose every triangulation needs a diagonal that is already an edge of the
     mesh (it would put that edge in a third face) cannot be closed from its own corners;
-    on stitched seams such loops hold a third to a half of the seam's open edges (dev set,
-    docs/experiments.md, Session 14). A fan from a new vertex adds only new edges. Loops of
+    on stitched dev seams many of the loops left open are such (docs/experiments.md,
+    "Centre fans"). A fan from a new vertex adds only new edges. Loops of
     4 to ``max_hole_edges`` edges that touch ``region`` are tried (a 3-loop's fan is its own
     triangle, split); a fan is taken whole, and only when none of
     its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts

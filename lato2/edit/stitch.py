@@ -62,7 +62,7 @@ def stitch(
     whose new faces attach to it alone) is run again with those faces kept
     (`region.hold_together`), and the better of the two by `seam_score` is returned.
     Holding them every time (``always``) blocks some fills: on the dev set it left more
-    seam edges open (docs/experiments.md, Session 15)."""
+    seam edges open (docs/experiments.md, "The stitching rules, one at a time")."""
     cfg = params.edit
     radius_scale = cfg.radius_scale if radius_scale is None else radius_scale
     rings = cfg.rings if rings is None else rings

@@ -4,8 +4,8 @@ Two triangles that share an edge span a quad, and the quad has two diagonals. Wh
 T-Flow picks the one whose triangles lean away from the surface (a ridge across a flat
 patch, a crease that cuts a rounded one), the other diagonal gives faces closer to it. A
 flip keeps every vertex and every face count, so unlike dropping such faces it costs no
-vertex of the requested N (dropping them at `generate.min_normal_agreement` 0.65 left 26%
-of the dev set's vertices on no face; docs/experiments.md, Session 13).
+vertex of the requested N (dropping them with a strict `generate.min_normal_agreement` leaves
+many of the dev set's vertices on no face; docs/experiments.md, the normal-agreement filter).
 
 A flip is taken when it raises the two faces' mean `normal_agreement` with the condition's
 normals, keeps both new normals on the side of the old pair's (no fold), and creates no

@@ -2,10 +2,11 @@
 after the T-Flow's faces.
 
 At CPU scale the V-Flow does not learn *where* on the surface an artist's vertices sit (its
-latent is a near-blur, docs/experiments.md, Session 8), so the N most probable voxels of its
-decoding clump in some cells, leave others empty, and lie about 0.02 off the surface (a
-fine-cell width is 0.008). The T-Flow cannot connect such a cloud: the meshes come out as
-fragments. Three classical steps fix what the flows leave, each a `generate` param:
+latent is a near-blur, docs/experiments.md, "Why the V-Flow learns nothing mesh-specific"),
+so the N most probable voxels of its decoding clump in some cells, leave others empty, and
+lie a few fine cells off the surface. The T-Flow cannot connect such a cloud: the meshes
+come out as fragments. Three classical steps fix what the flows leave, each a `generate`
+param:
 
 - ``vertex_oversample`` k: the V-VAE keeps the k·N most probable voxels, and farthest-point
   sampling (`thin`) keeps N of them, spread over what the V-Flow chose. k = 1 is the paper's
@@ -83,9 +84,9 @@ def snap_to_points(
     the nearest one does (cos >= ``facing``): their mean, and their mean normal. On a thin
     part the k nearest points lie on both sides, and their PCA plane is the mid-plane
     between them (or across them), which puts the vertex inside the part; near a crease it
-    is a plane between the two faces. The normals tell the sides apart (dev set, 13
-    meshes: |NC| 0.787 -> 0.796, CD-L1 0.0116 -> 0.0108; |cos| instead of cos, which joins
-    the two sides of a thin part again, 0.793 / 0.0111; docs/experiments.md, Session 13)."""
+    is a plane between the two faces. The normals tell the sides apart: on the dev set they
+    raise |NC| and lower CD-L1, and |cos| instead of cos joins the two sides of a thin part
+    again (docs/experiments.md, "Snapping with the condition's normals")."""
     v = np.asarray(vertices, np.float64).reshape(-1, 3)
     p = np.asarray(points, np.float64).reshape(-1, 3)
     if not len(v) or not len(p):
@@ -126,10 +127,10 @@ def spread(
     Why: the V-VAE decodes cell by cell, and snapping projects neighbouring cells' vertices
     onto one plane, so generated vertex sets have pairs far closer than the set's spacing
     next to gaps. The T-Flow learnt on artists' vertices, which never crowd like that; it
-    joins such a clump with slivers and folds. On 13 dev meshes, 3 rounds lift |NC| 0.796 ->
-    0.815 and cut the boundary-edge share 0.033 -> 0.023 (docs/experiments.md, Session 14);
-    the plain Laplacian (move to the neighbours' mean) shrinks thin parts and leaves 37% of
-    the vertices on no face. Coincident vertices part along a tangent, the lower index one
+    joins such a clump with slivers and folds. On the dev set, 3 rounds raise |NC| and lower
+    the boundary-edge share, while the plain Laplacian (move to the neighbours' mean) shrinks
+    thin parts and leaves many vertices on no face (docs/experiments.md, "Why spread the
+    vertices"). Coincident vertices part along a tangent, the lower index one
     way and the higher the other, so the result is deterministic."""
     v = np.asarray(vertices, np.float64).reshape(-1, 3).copy()
     p = np.asarray(points, np.float64).reshape(-1, 3)
@@ -200,8 +201,8 @@ def refine_vertices(
     v = thin(candidates, n) if thin_count and cfg.vertex_oversample > 1 else candidates
     if not cfg.snap:
         return np.asarray(v)
-    # a plane fitted near the cube's faces can carry a vertex just past them (0.5001 on
-    # a dev mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
+    # a plane fitted near the cube's faces can carry a vertex just past them (seen on a dev
+    # mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
     v = np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
     return spread(
         v, points, normals, cfg.spread_iterations, cfg.spread_step, cfg.spread_neighbours,

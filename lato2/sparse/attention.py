@@ -4,7 +4,8 @@ Tokens are grouped (a group = one sample, or one window of one sample) and each 
 only to the keys of its own group. ``grouped_attention`` pads groups into ``[S, H, L, d]``
 batches with a key-padding mask. Groups are bucketed by length: sorted, and a call takes a
 group only while it fills ``MIN_FILL`` of the padded slot, since SDPA costs the padded size (a
-batch of 2 meshes trains ~20% faster on one CPU thread than in one call). A group with many
+batch of 2 meshes trains faster on one CPU thread than in one padded call; docs/experiments.md,
+"Sparse attention no longer pads a short group to a long one"). A group with many
 queries is split into query segments (queries are independent given the keys), and each SDPA
 call holds at most ``max_scores`` attention scores. The plan depends only on the group
 lengths, so results are deterministic.

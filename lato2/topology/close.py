@@ -2,10 +2,10 @@
 minimum-area triangles.
 
 The T-Flow regenerates an edit's junction (`lato2.edit.merge`), but at CPU scale its faces
-cover too little of it (val face F1 0.28), so a stitched seam or a transformed part's
-transition stays open. This is the classical repair that a user would otherwise run by hand
-afterwards; `lato2.edit` runs it only on loops that touch the edited vertices, and reports
-its faces apart from the T-Flow's.
+cover too little of it (its face F1: docs/results.md), so a stitched seam or a transformed
+part's transition stays open. This is the classical repair that a user would otherwise run
+by hand afterwards; `lato2.edit` runs it only on loops that touch the edited vertices, and
+reports its faces apart from the T-Flow's.
 
 - `boundary_loops`: the simple loops of edges that one face only has, wound as most of
   their faces wind them.

@@ -213,9 +213,9 @@ class SketchReadout:
     ``env = exp(-|x_i - x_j|^2 / (2 rho^2 r^2 l_i l_j))``, with ``l`` each vertex's spacing
     relative to the mesh's, confines the term to pairs a few *local* spacings apart.
     Further out, a rank-``L`` kernel reads only cross-talk, and kNN decoding with K = 64
-    turned it into false positives. Without an envelope, unseen real meshes scored edge F1
-    0.734 at K = 64 and 0.804 at K = 16. Farther pairs are left to the edge MLP. The term
-    is exactly symmetric.
+    turned it into false positives: without an envelope, unseen real meshes scored a far
+    lower edge F1 at K = 64 than at K = 16 (docs/experiments.md, "T-VAE: what moved it").
+    Farther pairs are left to the edge MLP. The term is exactly symmetric.
     """
 
     left: Tensor  # [T,2F]
