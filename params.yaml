@@ -264,7 +264,7 @@ tflow:
 # cloud, with vertex-count control log2 N (lato2 train-vflow). CPU-scale sizes; the paper
 # profile takes 12 blocks at TRELLIS widths.
 vflow:
-  width: 64
+  width: 128  # >= latent_channels: a narrower velocity head has rank width
   heads: 4
   depth: 4
   mlp_ratio: 4.0

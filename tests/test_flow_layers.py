@@ -105,3 +105,21 @@ def test_flop_counter_counts_cpu_attention() -> None:
     with flop_counter() as fc:
         layer(x.requires_grad_(), None).sum().backward()
     assert fc.get_total_flops() == 3 * linear + attention + int(2.5 * attention)
+
+
+def test_token_share_is_one_for_centred_tokens_and_zero_for_copies() -> None:
+    from lato2.nn.token_share import block_token_shares, token_share
+
+    x = torch.randn(2, 6, 8)
+    assert abs(token_share(x - x.mean(1, keepdim=True)) - 1.0) < 1e-6
+    assert token_share(torch.randn(2, 1, 8).expand(2, 6, 8)) < 1e-9
+    common = torch.randn(1, 1, 8) * 10
+    assert 0.0 < token_share(x + common) < 0.2  # a large shared vector swamps the tokens
+    valid = torch.ones(2, 6, dtype=torch.bool)
+    valid[:, 4:] = False
+    y = x.clone()
+    y[:, 4:] = 1e3  # padding rows are not counted
+    assert abs(token_share(y, valid) - token_share(x[:, :4])) < 1e-6
+    blocks = torch.nn.ModuleList([torch.nn.Identity(), torch.nn.Identity()])
+    shares = block_token_shares(blocks, lambda: [b(x + common) for b in blocks])
+    assert len(shares) == 2 and shares[0] == shares[1] == token_share(x + common)

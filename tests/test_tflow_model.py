@@ -225,6 +225,7 @@ def test_save_load_round_trip_gives_identical_outputs(tmp_path: Path) -> None:
         (dict(depth=0), "depth"),
         (dict(time_freq_dim=15), "time_freq_dim"),
         (dict(widht=64), "widht"),
+        (dict(width=32, latent_dim=48), "velocity head"),
     ],
 )
 def test_config_errors_name_the_field(kw: dict, text: str) -> None:

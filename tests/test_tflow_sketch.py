@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 from test_tflow_model import TINY, dezero_, occ_of
+from torch import Tensor
 
 from lato2.config.tflow import TFlowConfig
 from lato2.config.tvae import TVAEConfig
@@ -19,6 +20,7 @@ from lato2.tflow.data import FlowMesh, collate_flow, with_basis
 from lato2.tflow.loss import tflow_losses
 from lato2.tflow.model import TFlow
 from lato2.tflow.pair_geometry import pair_features
+from lato2.tflow.sample import LatentStats
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.model import TVAE
 from lato2.utils.threads import torch_threads
@@ -129,10 +131,10 @@ def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> N
     ).all()
 
 
-def sketch_flow(seed: int = 0, features: str = "basic") -> TFlow:
+def sketch_flow(seed: int = 0, features: str = "basic", readout: bool = False) -> TFlow:
     torch.manual_seed(seed)
     cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16,
-                      pair_features=features)  # fmt: skip
+                      pair_features=features, zt_readout=readout)  # fmt: skip
     return dezero_(TFlow(cfg)).eval()
 
 
@@ -155,9 +157,12 @@ def test_sketch_velocity_points_from_z_t_to_the_predicted_clean_latent() -> None
         m(z, t, x, valid)  # the sketch flow cannot run without its basis
 
 
-@pytest.mark.parametrize("features", ["basic", "extended"])
-def test_permuting_vertices_permutes_the_sketch_velocity(features: str) -> None:
-    tvae, m = tiny_tvae(), sketch_flow(features=features)
+VARIANTS = [("basic", False), ("extended", False), ("basic", True)]  # (features, zt_readout)
+
+
+@pytest.mark.parametrize(("features", "readout"), VARIANTS)
+def test_permuting_vertices_permutes_the_sketch_velocity(features: str, readout: bool) -> None:
+    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout)
     v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
     z, x, valid = flow_inputs(v, 2)
     t = torch.tensor([0.7])
@@ -178,9 +183,9 @@ def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str, features: str = "
     return with_basis(FlowMesh(name, v, z, occ, e), fn)
 
 
-@pytest.mark.parametrize("features", ["basic", "extended"])
-def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str) -> None:
-    tvae, m = tiny_tvae(), sketch_flow(features=features)
+@pytest.mark.parametrize(("features", "readout"), VARIANTS)
+def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str, readout: bool) -> None:
+    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout)
     a = fmesh(*grid_mesh(3), tvae, "a", features)
     b = fmesh(*grid_mesh(5), tvae, "b", features)
     alone, both = collate_flow([a], 8), collate_flow([a, b], 8)
@@ -194,6 +199,29 @@ def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str) -> Non
     assert (o2[0, 9:] == 0).all() and torch.isfinite(o2).all()
     pb = pad_bases([a.basis, b.basis], 25)
     torch.testing.assert_close(pb.atoms, both.basis.atoms)
+
+
+def test_the_readout_finds_the_true_neighbours_in_a_noisy_latent() -> None:
+    """At t = 0 the fit returns the 0/1 neighbour weights; along the path it returns
+    (1 - t) times them plus noise, so the readout separates true from false pairs until
+    the noise dominates (t -> 1)."""
+    torch.manual_seed(0)
+    tvae = TVAE(TVAEConfig(width=16, heads=2, enc_depth=1, dec_depth=1, fourier_width=12,
+                           latent_dim=16, sketch_solve_k=6)).eval()  # fmt: skip
+    v, e = grid_mesh(5)
+    ones = np.ones(16, np.float32)
+    b = latent_basis(tvae, torch.from_numpy(v)[None], torch.ones(1, 25, dtype=torch.bool),
+                     0.3 * ones, 2.0 * ones)  # fmt: skip
+    y = neighbour_labels(b.nbr, b.ok, [e])
+    z = b.latent(y)
+    torch.testing.assert_close(b.readout(z, torch.zeros(1)), y, atol=0.02, rtol=0)
+    eps = torch.randn(z.shape, generator=torch.Generator().manual_seed(1))
+    gaps = []
+    for t in (0.2, 0.5, 0.99):
+        r = b.readout((1 - t) * z + t * eps, torch.tensor([t]))
+        gaps.append(float(r[y > 0].mean() - r[(y == 0) & b.ok].mean()))
+    assert abs(gaps[0] - 0.8) < 0.15 and abs(gaps[1] - 0.5) < 0.15 and abs(gaps[2]) < 0.1, gaps
+    assert (b.readout(z, torch.zeros(1))[~b.ok] == 0).all()
 
 
 def test_sketch_loss_falls_and_reaches_every_parameter() -> None:
@@ -267,3 +295,66 @@ def test_face_weak_prob_hands_the_flow_weights_to_face_recovery() -> None:
     assert face_config(params, flow).max_face_sides == params.topo.max_face_sides
     flow.config = flow.config.model_copy(update={"face_weak_prob": None})
     assert face_config(params, flow) is params.topo
+
+
+def synth_meshes(count: int, max_vertices: int = 120) -> list[tuple[np.ndarray, np.ndarray]]:
+    """``count`` small procedural meshes (quad grids, subdivided and warped primitives,
+    some triangulated), normalised: the distribution the synthetic split draws from."""
+    from lato2.config.synth import SynthConfig
+    from lato2.mesh.normalize import normalize
+    from lato2.synth.generate import make_mesh
+
+    cfg = SynthConfig(max_vertices=max_vertices)
+    out = []
+    for i in range(count):
+        m = normalize(make_mesh(11, i, cfg)[0])
+        out.append((m.vertices.astype(np.float32), m.edges()))
+    return out
+
+
+def candidate_f1(pairs: np.ndarray, probs: np.ndarray, basis: LatentBasis, labels: Tensor) -> float:
+    """Edge F1 of the candidate pairs above `sketch_threshold`'s 0.5 against the true ones."""
+    i = torch.arange(basis.nbr.shape[1])[:, None].expand_as(basis.nbr[0])
+    sel = (labels[0] > 0) & basis.ok[0]
+    a, b = i[sel], basis.nbr[0][sel]
+    truth = set(zip(torch.minimum(a, b).tolist(), torch.maximum(a, b).tolist(), strict=True))
+    pred = {tuple(p) for p in pairs[probs > 0.5].tolist()}
+    return 2 * len(pred & truth) / max(1, len(pred) + len(truth))
+
+
+@pytest.mark.slow
+def test_overfit_sixteen_synthetic_meshes_with_the_readout() -> None:
+    """The issue's overfit bar: a readout flow samples the edges of 16 synthetic meshes it
+    was trained on with edge F1 >= 0.99 (against their edges among the candidates), and
+    its final states keep each token's identity."""
+    from lato2.nn.token_share import block_token_shares
+    from lato2.tflow.sample import sample_topology
+
+    torch.manual_seed(0)
+    tvae = TVAE(TVAEConfig(width=16, heads=2, enc_depth=1, dec_depth=1, fourier_width=12,
+                           latent_dim=16, sketch_solve_k=16)).eval()  # fmt: skip
+    ones = np.ones(16, np.float32)
+    fn = partial(latent_basis, tvae, mean=0 * ones, std=ones, k=12)
+    meshes = [with_basis(FlowMesh(f"s{j}", v, np.zeros((len(v), 16), np.float32),
+                                  np.zeros((0, 3), np.int64), e), fn)
+              for j, (v, e) in enumerate(synth_meshes(16))]  # fmt: skip
+    cfg = TFlowConfig(width=64, heads=4, depth=3, fourier_width=24, cg=False, latent_dim=16,
+                      cg_res=8, cg_tokens_res=4, parametrisation="sketch", pair_k=12,
+                      edge_hidden=64, zt_readout=True, steps=8)  # fmt: skip
+    flow = TFlow(cfg)
+    opt = torch.optim.Adam(flow.parameters(), lr=2e-3)
+    batches = [collate_flow(meshes[s : s + 4], 8) for s in range(0, 16, 4)]
+    for step in range(800):
+        loss, _ = tflow_losses(flow.train(), batches[step % 4], cfg)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    stats = LatentStats(0 * ones, ones)
+    f1s, shares = [], []
+    for m in meshes:
+        s = sample_topology(flow, stats, m.vertices, None, cfg.steps, 1.0, 0, m.id, tvae)
+        f1s.append(candidate_f1(s.pair_edges, s.pair_probs, m.basis, m.labels))
+        run = partial(sample_topology, flow, stats, m.vertices, None, 1, 1.0, 0, m.id, tvae)
+        shares.append(block_token_shares(flow.blocks, run)[-1])
+    assert np.mean(f1s) >= 0.99, np.round(f1s, 3)
+    assert min(shares) > 0.2, np.round(shares, 3)

@@ -229,3 +229,16 @@ def test_class_defaults_equal_params_yaml() -> None:
     assert GenerateConfig().model_dump(mode="json") == GenerateConfig(
         **data["generate"]
     ).model_dump(mode="json")
+
+
+def test_a_velocity_head_narrower_than_the_latent_is_refused() -> None:
+    """Linear(width -> channels) with width < channels has rank width: the other latent
+    directions would keep their starting noise in every sample."""
+    with pytest.raises(ValueError, match="must be >= latent_channels"):
+        VFlowConfig(**{**TINY, "width": 32, "latent_channels": 64})
+    from lato2.config import ParamsError, parse_params
+
+    with pytest.raises(ParamsError, match="vflow"):
+        parse_params({"vflow": {"width": 64, "latent_channels": 128}})
+    m = VFlow(VFlowConfig(**{**TINY, "width": 16, "heads": 2, "latent_channels": 16}))
+    assert torch.linalg.matrix_rank(m.out.weight.detach() + torch.randn(16, 16)) == 16

@@ -577,3 +577,24 @@ def test_calibrated_thresholds_are_per_level_and_travel_with_the_model(
     assert int(fine_loose.keep.sum()) > int(fine.keep.sum())
     with pytest.raises(ValueError, match="prune_thresholds"):
         VVAE(VVAEConfig(**TINY, prune_thresholds=(0.5,)), FINE, LATENT)
+
+
+def test_fourier_codes_are_unit_smooth_and_fixed() -> None:
+    """Fixed codes: unit norm (the matched filter reads a vertex's own code as 1), neighbours
+    more alike than far sub-cells (the mean of nearby codes still points near them), and
+    no gradient moves them."""
+    from lato2.vvae.blocks import VertexPool, fourier_codes
+
+    c = fourier_codes(8, 64)
+    assert c.shape == (512, 64)
+    torch.testing.assert_close(c.norm(dim=1), torch.ones(512), atol=1e-5, rtol=0)
+    sim = c @ c.T
+    idx = lambda i, j, k: (i * 8 + j) * 8 + k  # noqa: E731
+    assert sim[idx(3, 3, 3), idx(3, 3, 4)] > 0.5 > sim[idx(3, 3, 3), idx(7, 0, 7)]
+    mean = (c[idx(3, 3, 3)] + c[idx(3, 3, 4)]) / 2
+    assert int((c @ mean).argmax()) in (idx(3, 3, 3), idx(3, 3, 4))
+    pool = VertexPool(64, 8, tree=False, fourier=True)
+    torch.testing.assert_close(pool.codes[0].weight, c)
+    assert not pool.codes[0].weight.requires_grad
+    with pytest.raises(ValueError, match="sketch_tree"):
+        VertexPool(64, 8, tree=True, fourier=True)

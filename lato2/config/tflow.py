@@ -66,13 +66,18 @@ class TFlowConfig(Section):
     # clean-latent MSE (the paper's velocity MSE times t^2)
     edge_weight: float = Field(1.0, ge=0)
     # sketch: candidates scored per vertex, its pair_k nearest (of the T-VAE's
-    # sketch_solve_k); on the default val meshes the 32 nearest hold 98.6% of the true edges
+    # sketch_solve_k); at the default scale the 32 nearest hold nearly all true edges
     pair_k: int = Field(32, ge=1)
     # sketch: the pair head's position-only features (lato2/tflow/pair_geometry.py): basic
     # (offset, length, rank, Gabriel count) or extended (+ mutual rank, shared neighbours,
     # PCA normals). The class default stays basic so that older checkpoints load as trained.
     pair_features: Literal["basic", "extended"] = "basic"
     edge_hidden: int = Field(128, ge=1)  # sketch: the pair head's MLP width
+    # sketch: the pair head also reads each candidate's current weight in z_t (a least-squares
+    # fit of its atoms, `LatentBasis.readout`), and each token the pooled readout of its
+    # candidates, so the sample's own choices reach the decision. The class default stays
+    # off so that older checkpoints load as trained.
+    zt_readout: bool = False
     # sketch: the sample is the basis of the last step's pair weights thresholded here
     # (0: the Euler end itself, soft weights); the decoder was trained on 0/1 neighbours
     sketch_threshold: float = Field(0.4, ge=0, lt=1)
@@ -95,6 +100,12 @@ class TFlowConfig(Section):
     @model_validator(mode="after")
     def _shapes(self) -> TFlowConfig:
         check_transformer(self.fourier_width, self.width, self.heads, self.rope)
+        if self.parametrisation == "velocity" and self.width < self.latent_dim:
+            raise ValueError(
+                f"width ({self.width}) must be >= latent_dim ({self.latent_dim}): the velocity "
+                "head Linear(width -> latent_dim) has rank width, so in the other latent "
+                "directions every sample would stay its starting noise"
+            )
         if self.time_freq_dim % 2:
             raise ValueError("time_freq_dim must be even (sin/cos pairs)")
         if self.token_budget < self.max_vertices:

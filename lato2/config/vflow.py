@@ -27,7 +27,8 @@ _VFLOW_TRAIN = TrainConfig(
 
 
 class VFlowConfig(Section):
-    width: int = Field(64, ge=8)  # transformer width (full attention is most of a step)
+    # transformer width (full attention is most of a step); >= latent_channels (validated)
+    width: int = Field(128, ge=8)
     heads: int = Field(4, ge=1)
     depth: int = Field(4, ge=1)  # blocks: adaLN-Zero, self-attention, cross-attention, MLP
     mlp_ratio: float = Field(4.0, gt=0)
@@ -50,7 +51,7 @@ class VFlowConfig(Section):
     cond_width: int = Field(64, ge=4)  # PointNet hidden width
     cond_normals: bool = True  # read the points' normals too (the store has them)
     # add to each cell's token a PointNet mean of the condition points inside it (ours: the
-    # global tokens alone carried no usable signal, docs/experiments.md Session 8)
+    # global tokens alone carried no usable signal, docs/experiments.md)
     cond_local: bool = True
     cond_noise: float = Field(0.005, ge=0)  # std of the training-time position noise
     cond_dropout: float = Field(0.1, ge=0, le=1)  # P(condition dropped) for CFG
@@ -73,6 +74,12 @@ class VFlowConfig(Section):
     def _shapes(self) -> VFlowConfig:
         if self.width % self.heads:
             raise ValueError("width must be divisible by heads")
+        if self.width < self.latent_channels:
+            raise ValueError(
+                f"width ({self.width}) must be >= latent_channels ({self.latent_channels}): the "
+                "velocity head Linear(width -> latent_channels) has rank width, so in the other "
+                "latent directions every sample would stay its starting noise"
+            )
         if self.rope and self.width // self.heads < 6:
             raise ValueError("rope needs width/heads >= 6")
         if self.fourier_width % 6 or self.pos_width % 6:

@@ -18,7 +18,7 @@ from lato2.config.train import TrainConfig
 _VVAE_TRAIN = TrainConfig(
     lr=3e-3,
     batch_size=2,
-    max_steps=1000,  # 1200 until session 10 (the DAG budget; docs/experiments.md)
+    max_steps=1000,  # the DAG budget (docs/experiments.md)
     warmup_steps=20,
     min_lr_ratio=0.05,
     checkpoint_every=300,
@@ -40,7 +40,7 @@ class VVAEConfig(Section):
     mlp_ratio: float = Field(4.0, gt=0)
     attention: Literal["full", "window"] = "full"
     window: int = Field(8, ge=1)  # window edge in latent voxels (attention="window")
-    latent_channels: int = Field(128, ge=1)  # paper: 32 (why 128 at CPU scale: README)
+    latent_channels: int = Field(128, ge=1)  # paper: 32 (why 128 at CPU scale: docs/params.md)
     # latent voxels: "store" = the store's coarse_coords (cells holding a point or a vertex;
     # a vertex exactly on a cell face can sit in a cell no point reaches), "points" = only
     # the cells the sampled points reach
@@ -79,6 +79,10 @@ class VVAEConfig(Section):
     # the pool's code of a fine cell: one code per fine sub-cell (false), or the sum of one
     # code per decoder level of the sub-cell holding it there (true; VertexPool docstring)
     sketch_tree: bool = True
+    # the codes themselves: learned (random at init), or fixed low-frequency Fourier codes of
+    # the sub-cell's position (needs sketch_tree off), whose average over likely sub-cells
+    # still decodes near them (lato2.vvae.blocks.fourier_codes)
+    sketch_codes: Literal["learned", "fourier"] = "learned"
     # loss weights
     focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
     focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
@@ -109,6 +113,10 @@ class VVAEConfig(Section):
             raise ValueError("enc_base_channels must be <= enc_max_channels")
         if self.dec_base_channels > self.dec_max_channels:
             raise ValueError("dec_base_channels must be <= dec_max_channels")
+        if self.sketch_codes == "fourier" and self.sketch_tree:
+            raise ValueError(
+                "sketch_codes 'fourier' is one code per fine sub-cell: set sketch_tree false"
+            )
         if self.sketch_readout and not self.vertex_pool:
             raise ValueError("sketch_readout reads the vertex_pool codes: turn vertex_pool on")
         if any(not 0 < t < 1 for t in self.prune_thresholds):

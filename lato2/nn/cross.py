@@ -11,13 +11,18 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from lato2.nn.layers import attend
+from lato2.nn.layers import attend, logit_scale_param, scaled_queries
 from lato2.nn.masks import KeyPaddingMask
 
 
 class CrossAttention(nn.Module):
     def __init__(
-        self, dim: int, heads: int, context_dim: int | None = None, qk_norm: bool = False
+        self,
+        dim: int,
+        heads: int,
+        context_dim: int | None = None,
+        qk_norm: bool = False,
+        logit_scale: float | None = None,
     ) -> None:
         super().__init__()
         if dim % heads:
@@ -28,6 +33,7 @@ class CrossAttention(nn.Module):
         self.out = nn.Linear(dim, dim)
         self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
         self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+        self.log_scale = logit_scale_param(heads, self.head_dim, qk_norm, logit_scale)
 
     def forward(
         self,
@@ -41,7 +47,8 @@ class CrossAttention(nn.Module):
         m = context.shape[1]
         q = self.q(x).view(b, n, self.heads, self.head_dim).transpose(1, 2)
         k, v = self.kv(context).view(b, m, 2, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
-        o = attend(self.q_norm(q), self.k_norm(k), v, context_mask, max_dense_n)
+        q = scaled_queries(self.q_norm(q), self.log_scale)
+        o = attend(q, self.k_norm(k), v, context_mask, max_dense_n)
         return self.out(o.transpose(1, 2).reshape(b, n, -1))
 
 

@@ -17,6 +17,12 @@ from lato2.nn.cross import CrossAttention
 from lato2.nn.layers import MLP, Attention, Rope3D, RopeAngles
 from lato2.nn.masks import AttnMask, KeyPaddingMask
 
+QK_LOGIT_SCALE = 10.0
+"""The starting logit of an aligned query and key under QK-norm (`logit_scale_param`): e^10
+against ~1 for an unrelated key lets a token attend to a few of thousands. Without it a
+trained T-Flow's self-attention returned the same vector to every vertex
+(docs/experiments.md)."""
+
 
 class FlowBlock(nn.Module):
     def __init__(
@@ -32,8 +38,9 @@ class FlowBlock(nn.Module):
         self.norm1 = nn.LayerNorm(dim, elementwise_affine=False)
         self.norm2 = nn.LayerNorm(dim)
         self.norm3 = nn.LayerNorm(dim, elementwise_affine=False)
-        self.attn = Attention(dim, heads, qk_norm)
-        self.cross = CrossAttention(dim, heads, context_dim, qk_norm)
+        scale = QK_LOGIT_SCALE if qk_norm else None
+        self.attn = Attention(dim, heads, qk_norm, scale)
+        self.cross = CrossAttention(dim, heads, context_dim, qk_norm, scale)
         self.mlp = MLP(dim, int(dim * mlp_ratio))
         self.ada = nn.Linear(cond_dim, 6 * dim)
         for layer in (self.ada, self.cross.out):

@@ -107,10 +107,36 @@ def neighbour_attend(q: Tensor, k: Tensor, v: Tensor, mask: NeighbourMask) -> Te
     return (attn.unsqueeze(-2) @ vg).squeeze(-2)
 
 
-class Attention(nn.Module):
-    """Multi-head self-attention with optional QK-RMSNorm and 3D RoPE."""
+def logit_scale_param(
+    heads: int, head_dim: int, qk_norm: bool, scale: float | None
+) -> nn.Parameter | None:
+    """A learnable per-head log-multiplier of the queries, set so that the logit of a query
+    and a key of the same direction starts at ``scale`` (None: no multiplier).
 
-    def __init__(self, dim: int, heads: int, qk_norm: bool = False) -> None:
+    Why: with QK-RMSNorm alone a logit is ``sqrt(head_dim) cos(q, k)``, at most ~5 for a head
+    of 24 channels. Over a thousand tokens such logits cannot single out a few: every token's
+    attention is close to the mean of all values, so every token receives the same vector and
+    the states lose their identity (a flow then predicts the same thing for every vertex). A
+    QKNorm temperature (Henry et al., 2020) lets attention be sharp from the start."""
+    if scale is None:
+        return None
+    if not qk_norm:
+        raise ValueError("a logit scale needs qk_norm: it multiplies normalised queries")
+    return nn.Parameter(torch.full((heads,), math.log(scale / math.sqrt(head_dim))))
+
+
+def scaled_queries(q: Tensor, log_scale: nn.Parameter | None) -> Tensor:
+    """``q [B,H,N,d]`` times each head's learned multiplier (unchanged without one)."""
+    return q if log_scale is None else q * log_scale.exp().to(q.dtype)[:, None, None]
+
+
+class Attention(nn.Module):
+    """Multi-head self-attention with optional QK-RMSNorm (and its learned logit scale,
+    `logit_scale_param`) and 3D RoPE."""
+
+    def __init__(
+        self, dim: int, heads: int, qk_norm: bool = False, logit_scale: float | None = None
+    ) -> None:
         super().__init__()
         if dim % heads:
             raise ValueError(f"width {dim} is not divisible by heads {heads}")
@@ -119,6 +145,7 @@ class Attention(nn.Module):
         self.out = nn.Linear(dim, dim)
         self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
         self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
+        self.log_scale = logit_scale_param(heads, self.head_dim, qk_norm, logit_scale)
 
     def forward(
         self,
@@ -130,7 +157,7 @@ class Attention(nn.Module):
     ) -> Tensor:
         b, n, _ = x.shape
         q, k, v = self.qkv(x).view(b, n, 3, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
-        q, k = self.q_norm(q), self.k_norm(k)
+        q, k = scaled_queries(self.q_norm(q), self.log_scale), self.k_norm(k)
         if rope is not None and rope_cs is not None:
             q, k = rope(q, rope_cs), rope(k, rope_cs)
         o = attend(q, k, v, mask, max_dense_n)

@@ -3,8 +3,8 @@
 With the offset sketch, the T-VAE's posterior mean is, up to a small learned part, a linear
 map of the neighbour indicator over each vertex's K nearest candidates (`OffsetSketch.basis`):
 ``z_i = sum_k y_ik B_ik``, with ``B`` from positions alone. On the default models, decoding
-that sketch part alone scores the same val edge F1 as the full mean (0.987 against 0.985,
-docs/experiments.md). So a flow can predict ``y`` (one logit per candidate pair, as the T-VAE's
+that sketch part alone scores about the same val edge F1 as the full mean
+(docs/experiments.md). So a flow can predict ``y`` (one logit per candidate pair, as the T-VAE's
 edge head does) and reach every latent that the decoder was trained on, instead of regressing
 48 free numbers per vertex.
 
@@ -40,6 +40,27 @@ class LatentBasis:
     def latent(self, y: Tensor) -> Tensor:
         """``[B,N,L]`` normalised latent of candidate weights ``y [B,N,K]``."""
         return torch.einsum("bnk,bnkl->bnl", y.to(self.atoms.dtype), self.atoms) - self.shift
+
+    @torch.no_grad()
+    def readout(self, z_t: Tensor, t: Tensor, ridge: float = 1e-3) -> Tensor:
+        """``[B,N,K]``: each candidate's weight in ``z_t [B,N,L]`` at times ``t [B]``, by a
+        ridge least-squares fit of each vertex's atoms.
+
+        Along the path ``z_t = (1 - t)(sum_k y_k atoms_k - shift) + t eps``, so
+        ``z_t + (1 - t) shift = (1 - t) A y + t eps`` and the fit returns ``(1 - t) y`` plus
+        the noise's projection: at t = 0 the true neighbours exactly (K <= L atoms of full
+        rank). A pair head that reads this sees the sample's current choices, which a
+        per-token projection of ``z_t`` only reaches after the network has learnt each
+        vertex's frame-dependent atoms (without the readout, the decision from z_t near
+        t = 0 was no better than from pure noise: docs/experiments.md)."""
+        a = self.atoms.float()  # [B,N,K,L]
+        rhs = z_t.float() + (1 - t.float())[:, None, None] * self.shift.float()
+        gram = a @ a.transpose(-1, -2)  # [B,N,K,K]
+        lam = ridge * gram.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-6)
+        eye = torch.eye(a.shape[2], device=a.device, dtype=a.dtype)
+        gram = gram + lam[..., None, None] * eye  # a padded slot (zero atom) solves to 0
+        c = torch.linalg.solve(gram, (a @ rhs[..., None]))[..., 0]
+        return c * self.ok
 
     def to(self, device: torch.device | str) -> LatentBasis:
         return LatentBasis(*(t.to(device) for t in self.__dict__.values()))

@@ -50,8 +50,16 @@ def predict_edges(
     decoded edges carry the flow's own pair weights instead of the T-VAE's probabilities
     (`flow_probs`)."""
     s = sample_topology(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
-    pred = tvae.decode_edges(vertices, s.z)
-    return pred if tflow.config.face_weak_prob is None else flow_probs(pred, s)
+    return decode_sample(tflow, tvae, vertices, s)
+
+
+def decode_sample(
+    tflow: TFlow, tvae: TVAE, vertices: np.ndarray, sample: TopologySample
+) -> PairScores:
+    """The T-VAE decoder's edges of a sampled latent, carrying the flow's own pair weights
+    when ``tflow.face_weak_prob`` is set (`flow_probs`)."""
+    pred = tvae.decode_edges(vertices, sample.z)
+    return pred if tflow.config.face_weak_prob is None else flow_probs(pred, sample)
 
 
 def flow_probs(pred: PairScores, sample: TopologySample) -> PairScores:

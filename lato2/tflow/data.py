@@ -122,7 +122,7 @@ class PackDataset(Dataset):
     def _mesh(self, i: int) -> FlowMesh:
         """The mesh at store position ``i``; its basis (a pure function of the vertices and
         the frozen T-VAE) is computed once and kept: recomputing it cost about as much as
-        the training step itself (~0.3 s per 1,000 vertices)."""
+        the training step itself."""
         mesh = flow_mesh(self.store, self.latents, i)
         if self.basis_fn is None:
             return mesh

@@ -16,11 +16,12 @@ import numpy as np
 import torch
 
 from lato2.config import Params
+from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
-from lato2.tflow.connect import face_config, predict_edges
+from lato2.tflow.connect import decode_sample, face_config, predict_edges
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats
+from lato2.tflow.sample import LatentStats, denoise_topology
 from lato2.train import to_device
 from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
 from lato2.tvae.model import TVAE
@@ -41,11 +42,15 @@ def evaluate_meshes(
     steps: int | None = None,
     seed: int | None = None,
     vvae: VVAE | None = None,
+    denoise_t: float | None = None,
 ) -> list[MeshResult]:
     """Scores of the meshes at store positions ``indices``; c_g from the store's coarse
     structure (``geometry``) or the null token. With ``vvae``, the vertices are the V-VAE's
     reconstruction from the stored points (paper Table 5 row 3), matched to the true ones by
-    fine cell for the edge and face scores."""
+    fine cell for the edge and face scores. With ``denoise_t``, no sampling: one step from
+    the true latent noised to that time (`denoise_topology`, ground-truth vertices only)."""
+    if denoise_t is not None and vvae is not None:
+        raise ValueError("denoise_t starts from the true latent: ground-truth vertices only")
     cfg = tflow.config  # the sampler it was trained and validated with
     steps = cfg.steps if steps is None else steps
     seed = params.seed if seed is None else seed
@@ -60,7 +65,12 @@ def evaluate_meshes(
             cells, pos = vvae_vertices(vvae, store, int(i))
             v, to_gt = pos.astype(np.float32), match_cells(cells, np.asarray(item["fine_coords"]))
         occ = np.asarray(item["coarse_coords"]) if geometry else None
-        pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
+        if denoise_t is None:
+            pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
+        else:
+            edges = np.asarray(item["edges"], np.int64)
+            s = denoise_topology(tflow, stats, v, occ, edges, denoise_t, seed, item["id"], tvae)
+            pred = decode_sample(tflow, tvae, v, s)
         r = score_edges(
             pred, item, scoring, tvae.config.recover_max_degree, vertices=v, to_gt=to_gt
         )
@@ -86,11 +96,28 @@ def match_cells(pred_cells: np.ndarray, gt_cells: np.ndarray) -> np.ndarray:
 
 def split_by_size(results: Sequence[MeshResult], max_vertices: int) -> dict[str, Any]:
     """Mean scores of all meshes, plus the edge and face F1 of those above ``max_vertices``
-    (a size never seen in training) as ``large_*``, kept flat so metrics tables stay narrow."""
-    metrics: dict[str, Any] = mean_scores(results)
+    (a size never seen in training) as ``large_*``, and of the synthetic and real meshes
+    apart (`by_source`), kept flat so metrics tables stay narrow."""
+    metrics: dict[str, Any] = {**mean_scores(results), **by_source(results)}
     large = [r for r in results if len(r.vertices) > max_vertices]
     metrics["large_num_meshes"] = len(large)
     if large:
         big = mean_scores(large)
         metrics["large_edge_f1"], metrics["large_face_f1"] = big["edge_f1"], big["face_f1"]
     return metrics
+
+
+def by_source(
+    results: Sequence[MeshResult], keys: Sequence[str] = ("edge_f1", "face_f1")
+) -> dict[str, float | int]:
+    """``synth_<key>`` and ``real_<key>`` means (and ``*_num_meshes``): synthetic meshes are
+    the controlled check that the flow learns a distribution it has seen, real ones the
+    product, and a mean over both hides which one moved."""
+    out: dict[str, float | int] = {}
+    for name, synthetic in (("synth", True), ("real", False)):
+        group = [r for r in results if r.id.startswith(SYNTHETIC_ID_PREFIX) == synthetic]
+        out[f"{name}_num_meshes"] = len(group)
+        if group:
+            means = mean_scores(group)
+            out.update({f"{name}_{k}": means[k] for k in keys})
+    return out

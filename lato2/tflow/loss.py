@@ -35,7 +35,7 @@ def tflow_losses(
     posterior mean: the mean also holds the (tiny) encoder part and, at a vertex with a true
     neighbour beyond its K candidates, a component outside the basis's span that the ridge
     solve magnifies (half the norm on such meshes); no pair weights can reach either. That
-    latent decodes to val edge F1 0.980 against the mean's 0.985 (docs/experiments.md)."""
+    latent decodes nearly as well as the mean (docs/experiments.md)."""
     b, dev = batch.z.shape[0], batch.z.device
     z = batch.z
     if cfg.parametrisation == "sketch":

@@ -39,10 +39,11 @@ from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.tflow.basis import LatentBasis
 from lato2.tflow.context import GeoContext
 from lato2.tflow.pair_geometry import num_pair_features
-from lato2.tflow.pair_head import PairHead
+from lato2.tflow.pair_head import PairHead, PairPool
 
 PRIOR_LOGIT = -2.5  # about 5 true neighbours among 64 candidates: a fresh head predicts that
 T_MIN = 1e-3  # v = (z_t - z0) / max(t, T_MIN): the sampler never asks at t = 0
+READOUT_FEATURES = 2  # zt_readout: a candidate's weight in z_t, and t
 
 
 @dataclass(frozen=True)
@@ -67,9 +68,11 @@ class TFlow(nn.Module):
             FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm)
             for _ in range(c.depth)
         )
+        self.evidence: PairPool | None = None
         if c.parametrisation == "sketch":
-            nf = num_pair_features(c.pair_features)
+            nf = num_pair_features(c.pair_features) + (READOUT_FEATURES if c.zt_readout else 0)
             self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT, nf)
+            self.evidence = PairPool(nf, c.width) if c.zt_readout else None
         else:
             self.out = nn.Linear(c.width, c.latent_dim)
             nn.init.zeros_(self.out.weight)
@@ -97,6 +100,14 @@ class TFlow(nn.Module):
         pad = ~valid[..., None]  # padding rows never reach a valid one, whatever they hold
         ij = quantize(coords.masked_fill(pad, 0.0), c.bins)
         x = self.z_in(z_t.masked_fill(pad, 0.0)) + self.pos_embed(ij)
+        feats = None
+        if basis is not None:
+            feats = basis.feats
+            if self.evidence is not None:  # the sample's current choices, per pair and token
+                r = basis.readout(z_t, t)
+                tt = t.to(r.dtype)[:, None, None].expand_as(r)
+                feats = torch.cat([feats.to(r.dtype), r[..., None], tt[..., None]], -1)
+                x = x + self.evidence(feats, basis.ok).to(x.dtype)
         cond = self.t_embed(t)
         ctx, ctx_mask = self.context(occupancy, drop_cg, x.shape[0])
         if c.attention == "knn":
@@ -110,7 +121,7 @@ class TFlow(nn.Module):
         if basis is None:
             out = FlowOutput(self.out(x).masked_fill(pad, 0.0))
         else:
-            logits = self.pair_head(x, basis.nbr, basis.feats, basis.ok)
+            logits = self.pair_head(x, basis.nbr, feats, basis.ok)
             z0 = basis.latent(torch.sigmoid(logits) * basis.ok).masked_fill(pad, 0.0)
             v = (z_t - z0) / t.clamp_min(T_MIN)[:, None, None].to(z_t.dtype)
             out = FlowOutput(v.masked_fill(pad, 0.0), z0, logits)

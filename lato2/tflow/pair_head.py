@@ -56,3 +56,21 @@ class PairHead(nn.Module):
             x = F.relu(layer(x))
         out = self.out(x).squeeze(-1)
         return out.new_zeros(b * n * k).index_copy(0, real, out).reshape(b, n, k)
+
+
+class PairPool(nn.Module):
+    """A token's summary of its candidate pairs: ``mean_k MLP(f_ik)`` over the real ones.
+
+    With the z_t readout among the features, a token then carries which of its candidates
+    the sample currently connects to, and self-attention passes that to its neighbours: what
+    lets a flow choose one diagonal of a quad where its neighbours chose the other side,
+    instead of hedging on both as an independent per-pair score must."""
+
+    def __init__(self, num_features: int, dim: int) -> None:
+        super().__init__()
+        self.mlp = nn.Sequential(nn.Linear(num_features, dim), nn.SiLU(), nn.Linear(dim, dim))
+
+    def forward(self, feats: Tensor, ok: Tensor) -> Tensor:
+        """``[B,N,D]`` from ``feats [B,N,K,F]`` with ``ok [B,N,K]``."""
+        w = ok.to(feats.dtype)[..., None]
+        return (self.mlp(feats) * w).sum(2) / w.sum(2).clamp_min(1.0)

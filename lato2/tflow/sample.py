@@ -48,7 +48,7 @@ def sample_topology(
     key: str,
     tvae: TVAE | None = None,
     hold: tuple[np.ndarray, np.ndarray] | None = None,
-) -> Tensor:
+) -> TopologySample:
     """A T-VAE latent ``[N,L]`` (denormalised) for ``vertices [N,3]`` in [-0.5, 0.5], with
     the last step's pair weights for a sketch-parametrised flow (`TopologySample`).
 
@@ -61,49 +61,110 @@ def sample_topology(
     ``mask`` are those of the known connectivity ``edges`` (`known_latent`), held at every
     Euler step (`lato2.flow.sampler.Inpaint`) and returned exactly; only the others are
     sampled, seeing the held ones as context."""
+    inputs = _inputs(model, stats, vertices, occupancy, tvae)
+    n, dim = len(vertices), model.config.latent_dim
+    device = inputs.coords.device
+    noise = noise_like((1, n, dim), generator_for(seed, "tflow", key), device=device)
+    inpaint = None
+    if hold is not None:
+        mask = torch.as_tensor(np.asarray(hold[0], bool), device=device).reshape(1, n)
+        known = known_latent(tvae, stats, vertices, hold[1], inputs.basis).to(device)
+        inpaint = Inpaint(known[None], mask)
+    last: list[FlowOutput] = []
+
+    def velocity(z: Tensor, t: Tensor) -> Tensor:
+        last[:] = [inputs.run(model, z, t.reshape(1))]
+        return last[0].v
+
+    if model.config.objective == "regress":  # one pass, no noise: the deterministic baseline
+        last[:] = [inputs.run(model, torch.zeros_like(noise), torch.ones(1, device=device))]
+        z = (last[0].v if last[0].z0 is None else last[0].z0)[0]
+    else:
+        z = sample(velocity, noise, steps, rescale, inpaint)[0]
+    return _finish(model, stats, inputs.basis, last[0], z, inpaint)
+
+
+@torch.no_grad()
+def denoise_topology(
+    model: TFlow,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    occupancy: np.ndarray | None,
+    edges: np.ndarray,
+    t: float,
+    seed: int,
+    key: str,
+    tvae: TVAE | None = None,
+) -> TopologySample:
+    """One step from the true latent of ``edges`` noised to time ``t``, straight to t = 0:
+    whether the flow reads ``z_t``. Near t = 0 the answer is in its input, so a flow that
+    reads it decodes the truth; one that ignores ``z_t`` scores what it scores from noise."""
+    inputs = _inputs(model, stats, vertices, occupancy, tvae)
+    known = known_latent(tvae, stats, vertices, edges, inputs.basis).to(inputs.coords)
+    gen = generator_for(seed, "tflow-probe", key)
+    z_t = (1 - t) * known[None] + t * noise_like(known[None].shape, gen, device=known.device)
+    out = inputs.run(model, z_t, torch.full((1,), float(t), device=known.device))
+    z0 = out.z0 if out.z0 is not None else z_t - t * out.v  # z_t - t v = z on the path
+    return _finish(model, stats, inputs.basis, out, z0[0], None)
+
+
+@dataclass(frozen=True)
+class _Inputs:
+    """What every network call of one mesh's sampling shares."""
+
+    coords: Tensor
+    valid: Tensor
+    occ: Tensor | None
+    drop: Tensor | None
+    basis: LatentBasis | None
+
+    def run(self, model: TFlow, z: Tensor, t: Tensor) -> FlowOutput:
+        out = model(z, t, self.coords, self.valid, self.occ, self.drop, self.basis, details=True)
+        assert isinstance(out, FlowOutput)
+        return out
+
+
+def _inputs(
+    model: TFlow,
+    stats: LatentStats,
+    vertices: np.ndarray,
+    occupancy: np.ndarray | None,
+    tvae: TVAE | None,
+) -> _Inputs:
     model.eval()
     device = next(model.parameters()).device
-    n, dim = len(vertices), model.config.latent_dim
     coords = torch.as_tensor(np.asarray(vertices, np.float32), device=device)[None]
-    valid = torch.ones(1, n, dtype=torch.bool, device=device)
+    valid = torch.ones(coords.shape[:2], dtype=torch.bool, device=device)
     occ = drop = None
     if occupancy is not None:
         cells = torch.as_tensor(np.asarray(occupancy), dtype=torch.long)
         occ = occupancy_grid([cells], model.config.cg_res).to(device)
         drop = torch.zeros(1, dtype=torch.bool, device=device)
-    noise = noise_like((1, n, dim), generator_for(seed, "tflow", key), device=device)
     basis = None
     if model.config.parametrisation == "sketch":
         if tvae is None:
             raise ValueError("a sketch-parametrised T-Flow samples through a T-VAE: pass tvae")
-        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, **basis_args(model.config))
+        args = basis_args(model.config)
+        basis = latent_basis(tvae, coords, valid, stats.mean, stats.std, **args)
         basis = basis.to(device)
+    return _Inputs(coords, valid, occ, drop, basis)
 
-    inpaint = None
-    if hold is not None:
-        mask = torch.as_tensor(np.asarray(hold[0], bool), device=device).reshape(1, n)
-        known = known_latent(tvae, stats, vertices, hold[1], basis).to(device)
-        inpaint = Inpaint(known[None], mask)
-    last: list[FlowOutput] = []
 
-    def velocity(z: Tensor, t: Tensor) -> Tensor:
-        out = model(z, t.reshape(1), coords, valid, occ, drop, basis, details=True)
-        last[:] = [out]
-        return out.v
-
-    if model.config.objective == "regress":  # one pass, no noise: the deterministic baseline
-        out = model(
-            torch.zeros_like(noise), torch.ones(1, device=device), coords, valid, occ, drop, basis,
-            details=True,
-        )  # fmt: skip
-        last[:] = [out]
-        z = (out.v if out.z0 is None else out.z0)[0]
-    else:
-        z = sample(velocity, noise, steps, rescale, inpaint)[0]
+def _finish(
+    model: TFlow,
+    stats: LatentStats,
+    basis: LatentBasis | None,
+    last: FlowOutput,
+    z: Tensor,
+    inpaint: Inpaint | None,
+) -> TopologySample:
+    """The sample of the last network output ``last`` and the Euler end ``z [N,L]``: for a
+    sketch flow, the last step's pair weights thresholded at ``sketch_threshold``; held
+    entries exactly; denormalised."""
     thr = model.config.sketch_threshold
     pairs: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
     if basis is not None:
-        logits = last[0].logits
+        logits = last.logits
         assert logits is not None
         w = torch.sigmoid(logits)
         pairs = _undirected(basis.nbr[0], basis.ok[0], w[0])
@@ -111,8 +172,8 @@ def sample_topology(
             z = basis.latent(((w > thr) & basis.ok).float())[0]
     if inpaint is not None:  # the held entries exactly, whatever the last step did
         z = inpaint.apply(z[None], torch.zeros((), dtype=z.dtype), z[None])[0]
-    mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
-    std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
+    mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=z.device)
+    std = torch.as_tensor(stats.std, dtype=z.dtype, device=z.device)
     return TopologySample(z * std + mean, *pairs)
 
 

@@ -18,11 +18,11 @@ from lato2.config import Params
 from lato2.data.latents import open_latents
 from lato2.data.store import SampleStore, open_store
 from lato2.nn.io import load_checked
-from lato2.tflow.anchors import evaluate_anchor
+from lato2.tflow.anchors import ANCHORS, evaluate_anchor
 from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.connect import load_tflow
 from lato2.tflow.data import PackDataset, collate_packs
-from lato2.tflow.evaluate import evaluate_meshes, split_by_size
+from lato2.tflow.evaluate import by_source, evaluate_meshes, split_by_size
 from lato2.tflow.loss import loss_fn
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
@@ -38,6 +38,7 @@ from lato2.vvae.model import VVAE
 
 METRICS_FILE = "metrics.json"
 PLOT_FILE = "val_wireframes.png"
+ZT_PROBE = 0.05  # the reference's noise level: near the data end, the answer is in z_t
 log = logging.getLogger(__name__)
 
 
@@ -112,10 +113,30 @@ def _train(
     stats.save(out)
     results = evaluate_meshes(result.model, tvae, stats, store, val, params)
     metrics = split_by_size(results, cfg.max_vertices)
+    metrics["references"] = reference_scores(result.model, tvae, stats, store, val, params)
     write_json(out / METRICS_FILE, metrics)
     shown = [results[val.index(i)] for i in plot_indices(store, val, cfg.plot_meshes)]
     write_bytes(out / PLOT_FILE, wireframe_png(shown))
     return metrics
+
+
+def reference_scores(
+    tflow: TFlow,
+    tvae: TVAE,
+    stats: LatentStats,
+    store: SampleStore,
+    indices: list[int],
+    params: Params,
+) -> dict[str, dict[str, float | int]]:
+    """What the sampled T-Flow's scores stand beside, on the same meshes and scorer, real and
+    synthetic apart: the classical anchors (kNN-4, ball pivoting) and ``zt05``, one step
+    from the true latent noised to t = 0.05 (a flow that reads z_t decodes the truth)."""
+    rows = {"zt05": evaluate_meshes(tflow, tvae, stats, store, indices, params, denoise_t=ZT_PROBE)}
+    rows.update({a: evaluate_anchor(a, store, indices, params) for a in ANCHORS})
+    keys = ("edge_f1", "face_f1")
+    return {
+        k: {**{s: mean_scores(r)[s] for s in keys}, **by_source(r, keys)} for k, r in rows.items()
+    }
 
 
 def eval_tflow(

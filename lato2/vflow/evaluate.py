@@ -12,13 +12,19 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.data.store import SampleStore
+from lato2.flow import generator_for, noise_like
+from lato2.grid import voxelize
 from lato2.metrics.scores import mean_scores as mean_of
+from lato2.sparse import SparseTensor
+from lato2.utils.seeding import rng_for
+from lato2.vflow.condition import farthest_points
 from lato2.vflow.data import condition_pool
 from lato2.vflow.model import VFlow
-from lato2.vflow.sample import sample_latent
+from lato2.vflow.sample import on_cells, sample_latent
 from lato2.vvae.evaluate import score_mesh
 from lato2.vvae.model import VVAE, decoded_vertices
 
@@ -93,6 +99,99 @@ def evaluate_meshes(
         scores["requested"], scores["generated"] = n, len(pos)
         out.append(scores)
     return out
+
+
+REFERENCES = ("other_condition", "constant", "gaussian", "fps", "random")
+"""What a V-Flow score stands beside, each scored as the flow's samples are:
+- ``other_condition``: the flow on the mesh's own S and count, with another val mesh's
+  condition (the condition gap: a flow that ignores its condition scores the same);
+- ``constant``: the train-mean latent on every cell of S, decoded;
+- ``gaussian``: a draw from the train per-channel mean and std on S, decoded;
+- ``fps``: the condition cloud thinned to N by farthest points (no model);
+- ``random``: N random condition points (no model)."""
+REFERENCE_KEYS = ("vertex_f1", "cd_l1", "surface_dist")
+
+
+def reference_scores(
+    vflow: VFlow,
+    vvae: VVAE,
+    stats: LatentStats,
+    store: SampleStore,
+    indices: Sequence[int],
+    sampler: Sampler,
+) -> dict[str, dict[str, float]]:
+    """Per source (``flow`` and each of `REFERENCES`), mean `REFERENCE_KEYS` over the meshes
+    at ``indices``, split into ``synth_*`` and ``real_*`` too. ``surface_dist`` is the mean
+    distance of a generated vertex to the nearest stored surface point."""
+    from scipy.spatial import cKDTree
+
+    items = [store.get(int(i), keys=("points", "normals", "mode", "vertices")) for i in indices]
+    rows: dict[str, list[dict[str, float]]] = {k: [] for k in ("flow", *REFERENCES)}
+    for j, item in enumerate(items):
+        other = items[(j + 1) % len(items)]
+        gt = np.asarray(item["vertices"], np.float64)
+        tree = cKDTree(np.asarray(item["points"], np.float64))
+        for kind, pos in _reference_vertices(vflow, vvae, stats, item, other, sampler).items():
+            scores = score_mesh(voxelize(pos, vvae.fine_res), pos, gt, vvae.fine_res)
+            scores["surface_dist"] = float(tree.query(pos)[0].mean()) if len(pos) else 1.0
+            scores["synthetic"] = float(item["id"].startswith(SYNTHETIC_ID_PREFIX))
+            rows[kind].append(scores)
+    out: dict[str, dict[str, float]] = {}
+    for kind, rs in rows.items():
+        m = {k: float(np.mean([r[k] for r in rs])) for k in REFERENCE_KEYS}
+        for name, flag in (("synth", 1.0), ("real", 0.0)):
+            group = [r for r in rs if r["synthetic"] == flag]
+            m.update(
+                {
+                    f"{name}_{k}": float(np.mean([r[k] for r in group]))
+                    for k in REFERENCE_KEYS
+                    if group
+                }
+            )
+        out[kind] = m
+    return out
+
+
+def _reference_vertices(
+    vflow: VFlow,
+    vvae: VVAE,
+    stats: LatentStats,
+    item: dict,
+    other: dict,
+    sampler: Sampler,
+) -> dict[str, np.ndarray]:
+    """Vertex positions ``[n,3]`` of the flow and of each reference for one store item."""
+    n, key = int(item["num_vertices"]), item["id"]
+    pts, nrm = condition_pool(item)
+    cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
+    count = n if sampler.count_decode else None
+
+    def decoded(z: SparseTensor) -> np.ndarray:
+        return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0][1]
+
+    def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        z = sample_latent(
+            vflow, stats, cells, p, q, n, sampler.steps, sampler.cfg, sampler.seed, key,
+            sampler.rescale,
+        )  # fmt: skip
+        return decoded(z)
+
+    device = next(vvae.parameters()).device
+    mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)
+    std = torch.as_tensor(stats.std, dtype=torch.float32, device=device)
+    gen = generator_for(sampler.seed, "vflow-reference", key)
+    noise = noise_like((len(cells), len(mean)), gen, device)
+    res = vflow.config.latent_res
+    pick = rng_for(sampler.seed, "vflow-reference", key).choice(len(pts), min(n, len(pts)), False)
+    fps = farthest_points(torch.as_tensor(pts, dtype=torch.float64)[None], min(n, len(pts)))[0]
+    return {
+        "flow": flow(pts, nrm),
+        "other_condition": flow(*condition_pool(other)),
+        "constant": decoded(on_cells(cells, mean.expand(len(cells), -1).clone(), res)),
+        "gaussian": decoded(on_cells(cells, mean + std * noise, res)),
+        "fps": pts[fps.numpy()].astype(np.float64),
+        "random": pts[pick].astype(np.float64),
+    }
 
 
 def mean_scores(results: Sequence[dict[str, float]]) -> dict[str, float]:

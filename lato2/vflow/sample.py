@@ -38,6 +38,13 @@ def condition_tensors(
     return p, (n if model.config.cond_normals else None)
 
 
+def on_cells(cells: np.ndarray, feats: torch.Tensor, res: int) -> SparseTensor:
+    """One sample's latent ``feats [C,ch]`` on the cells ``[C,3]`` of S (batch index 0)."""
+    coords = torch.zeros(len(cells), 4, dtype=torch.long)
+    coords[:, 1:] = torch.as_tensor(np.asarray(cells), dtype=torch.long)
+    return SparseTensor(coords.to(feats.device), feats, res, 1)
+
+
 @torch.no_grad()
 def sample_latent(
     model: VFlow,
@@ -56,13 +63,10 @@ def sample_latent(
     model.eval()
     device = next(model.parameters()).device
     c = model.config
-    coords = torch.zeros(len(cells), 4, dtype=torch.long)
-    coords[:, 1:] = torch.as_tensor(np.asarray(cells), dtype=torch.long)
-    coords = coords.to(device)
     pts, nrm = condition_tensors(model, points, normals, seed, key)
     n = torch.tensor([num_vertices], device=device)
     noise = noise_like((len(cells), c.latent_channels), generator_for(seed, "vflow", key), device)
-    shell = SparseTensor(coords, noise, c.latent_res, 1)
+    shell = on_cells(cells, noise, c.latent_res)
     keep = torch.zeros(1, dtype=torch.bool, device=device)
 
     tokens = model.condition(pts, nrm)  # once: the condition is the same at every step

@@ -24,7 +24,7 @@ from lato2.train.stage_fit import fit_stage
 from lato2.utils.atomic import write_json
 from lato2.utils.threads import torch_threads
 from lato2.vflow.data import VFlowDataset, collate_vflow
-from lato2.vflow.evaluate import Sampler, evaluate_meshes, mean_scores
+from lato2.vflow.evaluate import Sampler, evaluate_meshes, mean_scores, reference_scores
 from lato2.vflow.loss import loss_fn
 from lato2.vflow.model import VFlow
 from lato2.vvae.model import VVAE
@@ -99,8 +99,10 @@ def _train(
         return {}
     stats.save(out)
     val = store.split_indices("val")
-    results = evaluate_meshes(result.model, vvae, stats, store, val, sampler_of(params))
-    metrics = mean_scores(results)
+    sampler = sampler_of(params)
+    results = evaluate_meshes(result.model, vvae, stats, store, val, sampler)
+    refs = reference_scores(result.model, vvae, stats, store, val, sampler)
+    metrics = {**mean_scores(results), "references": refs}
     write_json(out / METRICS_FILE, metrics)
     return metrics
 

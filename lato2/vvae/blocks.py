@@ -132,18 +132,25 @@ class VertexPool(nn.Module):
     against the cross-talk of a few codes per vertex, instead of summing the fine codes of
     many sub-cells (a coarse voxel's sum drowns in its cross-talk)."""
 
-    def __init__(self, out_channels: int, scale: int, tree: bool = False) -> None:
+    def __init__(
+        self, out_channels: int, scale: int, tree: bool = False, fourier: bool = False
+    ) -> None:
         super().__init__()
         self.scale, self.tree = scale, tree
         self.levels = int(round(math.log2(scale))) if scale > 1 else 0
         if 2**self.levels != scale:
             raise ValueError(f"VertexPool scale must be a power of 2, got {scale}")
+        if fourier and tree:
+            raise ValueError("fourier codes are one code per fine sub-cell: turn sketch_tree off")
         sizes = [8**k for k in range(1, self.levels + 1)] if tree else [scale**3]
         self.codes = nn.ModuleList(nn.Embedding(n, out_channels) for n in sizes)
         for code in self.codes:
             # unit squared norm per code: a matched filter then reads a vertex's own code as
             # ~1 and another's as ~N(0, 1/C)
             nn.init.normal_(code.weight, std=out_channels**-0.5)
+        if fourier:
+            self.codes[0].weight.data.copy_(fourier_codes(scale, out_channels))
+            self.codes[0].weight.requires_grad_(False)
         self.offset = _zero_(nn.Linear(3, out_channels))  # learned; noise on the codes at init
 
     def level_codes(self, k: int) -> Tensor:
@@ -179,6 +186,32 @@ class VertexPool(nn.Module):
         feats = self._code(cell.coords[:, 1:]) + self.offset(cell.feats)
         parent = cell.coords[:, 1:] // self.scale
         return scatter_pool(cell.coords[:, 0], parent, feats, res, batch_size, "sum")[0]
+
+
+def fourier_codes(scale: int, channels: int) -> Tensor:
+    """``[scale^3, channels]`` unit-norm codes of the fine sub-cells of a pooling voxel: the
+    cos and sin of ``2 pi f . u`` at the sub-cell centre ``u`` in [0, 1)^3, for the
+    ``channels / 2`` lowest integer frequencies ``f`` (one of each +-f pair).
+
+    Why smooth codes: a flow learns the conditional mean of the latent first, and a point
+    cloud leaves open which sub-cell of a surface holds a vertex. The mean of random codes
+    decodes to nothing; the mean of Fourier codes is a low-pass density around the likely
+    positions, which the matched filter reads back as vertices near them."""
+    if channels % 2:
+        raise ValueError(f"fourier codes need an even channel count, got {channels}")
+    r = int(math.ceil((channels / 2) ** (1 / 3))) + 1
+    axis = torch.arange(-r, r + 1)
+    f = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+    first = torch.where(f[:, 0] != 0, f[:, 0], torch.where(f[:, 1] != 0, f[:, 1], f[:, 2]))
+    f = f[first > 0]  # one of each +-f pair, no f = 0
+    norm = f.double().norm(dim=1)
+    order = sorted(range(len(f)), key=lambda i: (float(norm[i]), f[i].tolist()))
+    f = f[torch.tensor(order[: channels // 2])].double()
+    idx = torch.arange(scale, dtype=torch.float64)
+    u = torch.stack(torch.meshgrid(idx, idx, idx, indexing="ij"), -1).reshape(-1, 3)
+    phase = 2 * math.pi * ((u + 0.5) / scale) @ f.T
+    codes = torch.cat([phase.cos(), phase.sin()], 1) * math.sqrt(2.0 / channels)
+    return codes.float()
 
 
 def sub_cell_index(cells: Tensor, s: int, scale: int) -> Tensor:

@@ -2,7 +2,7 @@
 
 The asymmetric focal loss barely charges negatives below p ~ 0.5 (gamma- = 4, clip 0.05), so
 its heads keep far too many children at 0.5 and the surplus compounds level by level
-(default scale: val precision 0.016 at recall 0.54). Each level's threshold is the one that
+(docs/experiments.md). Each level's threshold is the one that
 maximises the mean per-mesh F1 of that level's decisions under teacher forcing (its
 candidates are then exactly the children of true parents), chosen before val is scored.
 """

@@ -141,7 +141,12 @@ class VVAE(nn.Module):
             c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
         )
         self.vertex_pool = (
-            VertexPool(c.latent_channels, fine_res // latent_res, c.sketch_tree)
+            VertexPool(
+                c.latent_channels,
+                fine_res // latent_res,
+                c.sketch_tree,
+                c.sketch_codes == "fourier",
+            )  # fmt: skip
             if c.vertex_pool
             else None
         )
@@ -350,7 +355,7 @@ def _count_keep(keep: Tensor, logits: Tensor, x: SparseTensor, count: int, final
     ``count`` most probable voxels (all, if it has fewer), and every earlier level keeps at
     least its ``count`` most probable besides the thresholds' choice, so that the final one
     has candidates enough. The V-Flow's count embedding alone does not set the count at CPU
-    scale (docs/experiments.md, Session 9); which voxels survive is still the model's."""
+    scale (docs/experiments.md); which voxels survive is still the model's."""
     keep = torch.zeros_like(keep) if final else keep.clone()
     for b in range(x.batch_size):
         rows = torch.nonzero(x.coords[:, 0] == b).flatten()
