@@ -95,6 +95,7 @@ vvae:
   vertex_pool: true
   sketch_readout: true
   sketch_tree: true
+  sketch_codes: learned  # or fourier (needs sketch_tree false): smooth codes a flow can average
   focal_weight: 1.0
   focal_level_weights: []
   focal_gamma_neg: 4.0
@@ -234,6 +235,7 @@ tflow:
   pair_features: basic  # extended: + mutual rank, shared neighbours, PCA normals (lato2/tflow/pair_geometry.py)
   edge_hidden: 128
   edge_depth: 2
+  zt_readout: false  # true: the pair head reads z_t (denoising F1 0.98) but samples worse (docs/experiments.md)
   # dev set (docs/experiments.md, Session 11): 0.4 and the T-VAE's probabilities gave edge /
   # face F1 0.722 / 0.342, CD-L1 0.0242; 0.3 with the flow's weights, weak below 0.35,
   # 0.734 / 0.366 / 0.0197

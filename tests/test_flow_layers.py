@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from lato2.nn.cross import CrossAttention
@@ -123,3 +124,25 @@ def test_token_share_is_one_for_centred_tokens_and_zero_for_copies() -> None:
     blocks = torch.nn.ModuleList([torch.nn.Identity(), torch.nn.Identity()])
     shares = block_token_shares(blocks, lambda: [b(x + common) for b in blocks])
     assert len(shares) == 2 and shares[0] == shares[1] == token_share(x + common)
+
+
+def test_the_logit_scale_lets_qk_norm_attention_single_out_one_key_among_thousands() -> None:
+    """Under QK-RMSNorm alone an aligned key's logit is at most sqrt(head_dim): over 2,000
+    keys its weight is a few percent and every query reads about the mean value (the
+    collapse of a trained T-Flow's tokens). The flow blocks' learned scale starts at 10."""
+    from lato2.nn.flow_block import QK_LOGIT_SCALE
+    from lato2.nn.layers import attend, logit_scale_param, scaled_queries
+
+    torch.manual_seed(0)
+    d, n = 24, 2000
+    k = torch.randn(1, 1, n, d)
+    q = k[:, :, :1].clone()  # the query points the way of key 0
+    v = torch.zeros(1, 1, n, 1)
+    v[..., 0, 0] = 1.0  # the output is the weight on key 0
+    norm = torch.nn.RMSNorm(d)
+    plain = float(attend(norm(q), norm(k), v, None, 4096))
+    scale = logit_scale_param(1, d, True, QK_LOGIT_SCALE)
+    sharp = float(attend(scaled_queries(norm(q), scale), norm(k), v, None, 4096))
+    assert plain < 0.1 < 0.5 < sharp, (plain, sharp)
+    with pytest.raises(ValueError, match="qk_norm"):
+        logit_scale_param(1, d, False, 10.0)

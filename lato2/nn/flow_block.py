@@ -3,9 +3,14 @@
 `lato2.nn.layers.Block` has no cross-attention slot, so this block reuses its `Attention` and
 `MLP` in the TRELLIS order: modulated self-attention (masks, 3D RoPE, QK-RMSNorm) ->
 cross-attention to the context (affine LayerNorm on the tokens, no modulation) -> modulated
-MLP. Shift/scale/gate come from the conditioning vector through one zero-initialised linear
+MLP. Scale and gate come from the conditioning vector through one zero-initialised linear
 layer, and the cross-attention's output projection is zero-initialised too, so a fresh block
 is exactly the identity and a deep stack starts stable.
+
+No adaLN shift, unlike DiT: a shift is the same vector for every token of a sample, and in a
+trained T-Flow it grew to several times the normed token, so the attention and MLP inputs were
+mostly that vector and every token came out alike (docs/experiments.md). A per-channel scale
+keeps each token's share of its own input.
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ class FlowBlock(nn.Module):
         self.attn = Attention(dim, heads, qk_norm, scale)
         self.cross = CrossAttention(dim, heads, context_dim, qk_norm, scale)
         self.mlp = MLP(dim, int(dim * mlp_ratio))
-        self.ada = nn.Linear(cond_dim, 6 * dim)
+        self.ada = nn.Linear(cond_dim, 4 * dim)
         for layer in (self.ada, self.cross.out):
             nn.init.zeros_(layer.weight)
             nn.init.zeros_(layer.bias)
@@ -60,8 +65,7 @@ class FlowBlock(nn.Module):
     ) -> Tensor:
         """``x [B,N,D]``, ``cond [B,cond_dim]``, ``context [B,M,Dc]``; ``mask`` for the
         self-attention, ``context_mask`` for the context's padding."""
-        sh1, sc1, g1, sh2, sc2, g2 = self.ada(F.silu(cond))[:, None].chunk(6, dim=-1)
-        h = self.norm1(x) * (1 + sc1) + sh1
-        x = x + g1 * self.attn(h, mask, rope, rope_cs, max_dense_n)
+        sc1, g1, sc2, g2 = self.ada(F.silu(cond))[:, None].chunk(4, dim=-1)
+        x = x + g1 * self.attn(self.norm1(x) * (1 + sc1), mask, rope, rope_cs, max_dense_n)
         x = x + self.cross(self.norm2(x), context, context_mask, max_dense_n)
-        return x + g2 * self.mlp(self.norm3(x) * (1 + sc2) + sh2)
+        return x + g2 * self.mlp(self.norm3(x) * (1 + sc2))
