@@ -208,6 +208,7 @@ tflow:
   rope_base: 10000.0
   latent_dim: 48  # = tvae.latent_dim
   qk_norm: true
+  qk_logit_scale: null  # QK-norm's learned temperature starts here (null: plain QK-norm)
   attention: full  # or knn: each vertex attends to its attn_k nearest
   attn_k: 32
   time_freq_dim: 256
@@ -271,6 +272,7 @@ vflow:
   depth: 4
   mlp_ratio: 4.0
   qk_norm: true
+  qk_logit_scale: null  # QK-norm's learned temperature starts here (null: plain QK-norm)
   rope: true
   rope_base: 10000.0
   attention: full  # or knn: each cell attends to its attn_k nearest cells

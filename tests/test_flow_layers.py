@@ -129,8 +129,8 @@ def test_token_share_is_one_for_centred_tokens_and_zero_for_copies() -> None:
 def test_the_logit_scale_lets_qk_norm_attention_single_out_one_key_among_thousands() -> None:
     """Under QK-RMSNorm alone an aligned key's logit is at most sqrt(head_dim): over 2,000
     keys its weight is a few percent and every query reads about the mean value (the
-    collapse of a trained T-Flow's tokens). The flow blocks' learned scale starts at 10."""
-    from lato2.nn.flow_block import QK_LOGIT_SCALE
+    collapse of a trained T-Flow's tokens). ``qk_logit_scale: 10`` starts the learned
+    temperature where one key can win."""
     from lato2.nn.layers import attend, logit_scale_param, scaled_queries
 
     torch.manual_seed(0)
@@ -141,7 +141,7 @@ def test_the_logit_scale_lets_qk_norm_attention_single_out_one_key_among_thousan
     v[..., 0, 0] = 1.0  # the output is the weight on key 0
     norm = torch.nn.RMSNorm(d)
     plain = float(attend(norm(q), norm(k), v, None, 4096))
-    scale = logit_scale_param(1, d, True, QK_LOGIT_SCALE)
+    scale = logit_scale_param(1, d, True, 10.0)
     sharp = float(attend(scaled_queries(norm(q), scale), norm(k), v, None, 4096))
     assert plain < 0.1 < 0.5 < sharp, (plain, sharp)
     with pytest.raises(ValueError, match="qk_norm"):

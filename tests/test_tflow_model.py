@@ -226,6 +226,7 @@ def test_save_load_round_trip_gives_identical_outputs(tmp_path: Path) -> None:
         (dict(time_freq_dim=15), "time_freq_dim"),
         (dict(widht=64), "widht"),
         (dict(width=32, latent_dim=48), "velocity head"),
+        (dict(qk_norm=False, qk_logit_scale=10.0), "needs qk_norm"),
     ],
 )
 def test_config_errors_name_the_field(kw: dict, text: str) -> None:

@@ -358,3 +358,17 @@ def test_overfit_sixteen_synthetic_meshes_with_the_readout() -> None:
         shares.append(block_token_shares(flow.blocks, run)[-1])
     assert np.mean(f1s) >= 0.99, np.round(f1s, 3)
     assert min(shares) > 0.2, np.round(shares, 3)
+
+
+def test_by_source_splits_synthetic_and_real_meshes() -> None:
+    from lato2.tflow.evaluate import by_source
+    from lato2.tvae.evaluate import METRIC_KEYS, MeshResult
+
+    def res(name: str, f1: float) -> MeshResult:
+        empty = np.zeros((0, 2), np.int64)
+        return MeshResult(name, np.zeros((3, 3)), empty, empty, [], dict.fromkeys(METRIC_KEYS, f1))
+
+    out = by_source([res("synth-000001", 0.2), res("synth-000002", 0.4), res("fox", 0.9)])
+    assert out["synth_num_meshes"] == 2 and out["real_num_meshes"] == 1
+    assert out["synth_edge_f1"] == pytest.approx(0.3) and out["real_face_f1"] == 0.9
+    assert "synth_edge_f1" not in by_source([res("fox", 0.5)])

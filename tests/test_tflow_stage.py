@@ -175,6 +175,11 @@ def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
     out = tmp_path / "tflow"
     metrics = train_tflow(tmp_path / "lat", tmp_path / "store", tmp_path / "tvae", out, p)
     assert metrics["num_meshes"] >= 1 and 0.0 <= metrics["edge_f1"] <= 1.0
+    refs = metrics["references"]
+    assert set(refs) == {"zt05", "knn4", "bpa"}
+    for r in (metrics, *refs.values()):  # the tiny project's meshes are all real
+        assert r["real_num_meshes"] == metrics["num_meshes"] and r["synth_num_meshes"] == 0
+        assert r["real_edge_f1"] == pytest.approx(r.get("edge_f1", metrics["edge_f1"]))
     assert json.loads((out / "metrics.json").read_text()) == metrics
     assert (out / "val_wireframes.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "latent_stats.json").is_file()

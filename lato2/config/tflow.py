@@ -35,6 +35,9 @@ class TFlowConfig(Section):
     # per-vertex topology latent: must equal tvae.latent_dim (the stage checks)
     latent_dim: int = Field(48, ge=1)
     qk_norm: bool = True  # the paper's RMSNorm on queries and keys
+    # QK-norm's learned logit temperature, starting at this logit for an aligned query and
+    # key (None: plain QK-norm, logits below sqrt(head_dim); docs/experiments.md ablates 10)
+    qk_logit_scale: float | None = Field(None, gt=0)
     # self-attention over all vertices (the paper's), or over each vertex's attn_k nearest:
     # O(N k) instead of O(N^2), and a locality prior for connectivity
     attention: Literal["full", "knn"] = "full"
@@ -100,6 +103,8 @@ class TFlowConfig(Section):
     @model_validator(mode="after")
     def _shapes(self) -> TFlowConfig:
         check_transformer(self.fourier_width, self.width, self.heads, self.rope)
+        if self.qk_logit_scale is not None and not self.qk_norm:
+            raise ValueError("qk_logit_scale is QK-norm's temperature: it needs qk_norm true")
         if self.parametrisation == "velocity" and self.width < self.latent_dim:
             raise ValueError(
                 f"width ({self.width}) must be >= latent_dim ({self.latent_dim}): the velocity "

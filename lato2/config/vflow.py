@@ -33,6 +33,9 @@ class VFlowConfig(Section):
     depth: int = Field(4, ge=1)  # blocks: adaLN-Zero, self-attention, cross-attention, MLP
     mlp_ratio: float = Field(4.0, gt=0)
     qk_norm: bool = True  # RMSNorm on queries and keys (bounded logits at any latent scale)
+    # QK-norm's learned logit temperature, starting at this logit for an aligned query and
+    # key (None: plain QK-norm, logits below sqrt(head_dim); docs/experiments.md ablates 10)
+    qk_logit_scale: float | None = Field(None, gt=0)
     rope: bool = True  # 3D RoPE on the integer cell coordinates in self-attention
     rope_base: float = Field(10000.0, gt=1)
     # self-attention over all cells of S (the paper's), or over each cell's attn_k nearest
@@ -74,6 +77,8 @@ class VFlowConfig(Section):
     def _shapes(self) -> VFlowConfig:
         if self.width % self.heads:
             raise ValueError("width must be divisible by heads")
+        if self.qk_logit_scale is not None and not self.qk_norm:
+            raise ValueError("qk_logit_scale is QK-norm's temperature: it needs qk_norm true")
         if self.width < self.latent_channels:
             raise ValueError(
                 f"width ({self.width}) must be >= latent_channels ({self.latent_channels}): the "

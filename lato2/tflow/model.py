@@ -65,7 +65,7 @@ class TFlow(nn.Module):
         self.geo = GeoContext(c.cg_res, c.cg_channels, c.cg_tokens_res, c.width) if c.cg else None
         self.null = nn.Parameter(torch.randn(1, 1, c.width) * 0.02)
         self.blocks = nn.ModuleList(
-            FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm)
+            FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm, c.qk_logit_scale)
             for _ in range(c.depth)
         )
         self.evidence: PairPool | None = None

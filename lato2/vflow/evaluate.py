@@ -68,10 +68,14 @@ def generate_vertices(
         vflow, stats, cells, points, normals, num_vertices,
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
     )  # fmt: skip
-    vvae.eval()
     count = num_vertices * oversample if sampler.count_decode else None
-    fine, pos = decoded_vertices(vvae.decode(z, num_vertices=count), vvae.fine_res)[0]
-    return cells, fine, pos
+    return (cells, *decode_latent(vvae, z, count))
+
+
+def decode_latent(vvae: VVAE, z: SparseTensor, count: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The V-VAE's fine cells ``[n,3]`` and vertex positions ``[n,3]`` of one latent (the
+    ``count`` most probable voxels, or its thresholds' choice when None)."""
+    return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0]
 
 
 def evaluate_meshes(
@@ -166,15 +170,8 @@ def _reference_vertices(
     cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
     count = n if sampler.count_decode else None
 
-    def decoded(z: SparseTensor) -> np.ndarray:
-        return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0][1]
-
-    def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:
-        z = sample_latent(
-            vflow, stats, cells, p, q, n, sampler.steps, sampler.cfg, sampler.seed, key,
-            sampler.rescale,
-        )  # fmt: skip
-        return decoded(z)
+    def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:  # always on the mesh's own S
+        return generate_vertices(vflow, vvae, stats, p, q, n, sampler, key, item["points"])[2]
 
     device = next(vvae.parameters()).device
     mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)
@@ -184,11 +181,13 @@ def _reference_vertices(
     res = vflow.config.latent_res
     pick = rng_for(sampler.seed, "vflow-reference", key).choice(len(pts), min(n, len(pts)), False)
     fps = farthest_points(torch.as_tensor(pts, dtype=torch.float64)[None], min(n, len(pts)))[0]
+    constant = on_cells(cells, mean.repeat(len(cells), 1), res)
+    gaussian = on_cells(cells, mean + std * noise, res)
     return {
         "flow": flow(pts, nrm),
         "other_condition": flow(*condition_pool(other)),
-        "constant": decoded(on_cells(cells, mean.expand(len(cells), -1).clone(), res)),
-        "gaussian": decoded(on_cells(cells, mean + std * noise, res)),
+        "constant": decode_latent(vvae, constant, count)[1],
+        "gaussian": decode_latent(vvae, gaussian, count)[1],
         "fps": pts[fps.numpy()].astype(np.float64),
         "random": pts[pick].astype(np.float64),
     }

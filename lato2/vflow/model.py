@@ -52,7 +52,7 @@ class VFlow(nn.Module):
         )
         self.null = nn.Parameter(torch.randn(1, 1, c.width) * 0.02)
         self.blocks = nn.ModuleList(
-            FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm)
+            FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm, c.qk_logit_scale)
             for _ in range(c.depth)
         )
         self.out = nn.Linear(c.width, c.latent_channels)
