@@ -236,6 +236,7 @@ tflow:
   pair_features: basic  # extended: + mutual rank, shared neighbours, PCA normals (lato2/tflow/pair_geometry.py)
   edge_hidden: 128
   edge_depth: 2
+  centre_tokens: false  # true: the residual stream stays centred per mesh (docs/experiments.md)
   zt_readout: false  # true: the pair head reads z_t (denoising F1 0.98) but samples worse (docs/experiments.md)
   # dev set (docs/experiments.md, Session 11): 0.4 and the T-VAE's probabilities gave edge /
   # face F1 0.722 / 0.342, CD-L1 0.0242; 0.3 with the flow's weights, weak below 0.35,

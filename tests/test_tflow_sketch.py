@@ -131,10 +131,13 @@ def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> N
     ).all()
 
 
-def sketch_flow(seed: int = 0, features: str = "basic", readout: bool = False) -> TFlow:
+def sketch_flow(
+    seed: int = 0, features: str = "basic", readout: bool = False, centre: bool = False
+) -> TFlow:
     torch.manual_seed(seed)
     cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16,
-                      pair_features=features, zt_readout=readout)  # fmt: skip
+                      pair_features=features, zt_readout=readout,
+                      centre_tokens=centre)  # fmt: skip
     return dezero_(TFlow(cfg)).eval()
 
 
@@ -157,12 +160,15 @@ def test_sketch_velocity_points_from_z_t_to_the_predicted_clean_latent() -> None
         m(z, t, x, valid)  # the sketch flow cannot run without its basis
 
 
-VARIANTS = [("basic", False), ("extended", False), ("basic", True)]  # (features, zt_readout)
+# (features, zt_readout, centre_tokens)
+VARIANTS = [("basic", False, False), ("extended", False, False), ("basic", True, True)]
 
 
-@pytest.mark.parametrize(("features", "readout"), VARIANTS)
-def test_permuting_vertices_permutes_the_sketch_velocity(features: str, readout: bool) -> None:
-    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout)
+@pytest.mark.parametrize(("features", "readout", "centre"), VARIANTS)
+def test_permuting_vertices_permutes_the_sketch_velocity(
+    features: str, readout: bool, centre: bool
+) -> None:
+    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout, centre=centre)
     v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
     z, x, valid = flow_inputs(v, 2)
     t = torch.tensor([0.7])
@@ -183,9 +189,11 @@ def fmesh(v: np.ndarray, e: np.ndarray, tvae: TVAE, name: str, features: str = "
     return with_basis(FlowMesh(name, v, z, occ, e), fn)
 
 
-@pytest.mark.parametrize(("features", "readout"), VARIANTS)
-def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(features: str, readout: bool) -> None:
-    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout)
+@pytest.mark.parametrize(("features", "readout", "centre"), VARIANTS)
+def test_a_mesh_is_unaffected_by_its_batch_and_its_padding(
+    features: str, readout: bool, centre: bool
+) -> None:
+    tvae, m = tiny_tvae(), sketch_flow(features=features, readout=readout, centre=centre)
     a = fmesh(*grid_mesh(3), tvae, "a", features)
     b = fmesh(*grid_mesh(5), tvae, "b", features)
     alone, both = collate_flow([a], 8), collate_flow([a, b], 8)

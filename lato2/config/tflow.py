@@ -81,6 +81,10 @@ class TFlowConfig(Section):
     # candidates, so the sample's own choices reach the decision. The class default stays
     # off so that older checkpoints load as trained.
     zt_readout: bool = False
+    # keep the residual stream centred per mesh (each block's output minus the mesh's mean
+    # token) and hand the mean input token to the adaLN condition instead: attention then
+    # cannot broadcast one pooled vector that swamps every token (docs/experiments.md)
+    centre_tokens: bool = False
     # sketch: the sample is the basis of the last step's pair weights thresholded here
     # (0: the Euler end itself, soft weights); the decoder was trained on 0/1 neighbours
     sketch_threshold: float = Field(0.4, ge=0, lt=1)

@@ -15,6 +15,12 @@ import torch
 from torch import Tensor, nn
 
 
+def token_mean(x: Tensor, valid: Tensor) -> Tensor:
+    """``[B,1,D]``: each sample's mean token over its ``valid [B,N]`` rows of ``x [B,N,D]``."""
+    w = valid.to(x.dtype)[..., None]
+    return (x * w).sum(1, keepdim=True) / w.sum(1, keepdim=True).clamp_min(1.0)
+
+
 @torch.no_grad()
 def token_share(x: Tensor, valid: Tensor | None = None) -> float:
     """Mean over samples of the per-token share of ``x [B,N,D]`` over its ``valid [B,N]``

@@ -35,6 +35,7 @@ from lato2.nn.io import register_model
 from lato2.nn.layers import Rope3D
 from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.timestep import TimestepEmbed
+from lato2.nn.token_share import token_mean
 from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.tflow.basis import LatentBasis
 from lato2.tflow.context import GeoContext
@@ -64,6 +65,11 @@ class TFlow(nn.Module):
         self.t_embed = TimestepEmbed(c.width, c.time_freq_dim)
         self.geo = GeoContext(c.cg_res, c.cg_channels, c.cg_tokens_res, c.width) if c.cg else None
         self.null = nn.Parameter(torch.randn(1, 1, c.width) * 0.02)
+        self.pooled = (
+            nn.Sequential(nn.Linear(c.width, c.width), nn.SiLU(), nn.Linear(c.width, c.width))
+            if c.centre_tokens
+            else None
+        )
         self.blocks = nn.ModuleList(
             FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm, c.qk_logit_scale)
             for _ in range(c.depth)
@@ -109,6 +115,9 @@ class TFlow(nn.Module):
                 feats = torch.cat([feats.to(r.dtype), r[..., None], tt[..., None]], -1)
                 x = x + self.evidence(feats, basis.ok).to(x.dtype)
         cond = self.t_embed(t)
+        if self.pooled is not None:  # the mesh-level part goes to the condition, not the tokens
+            mean = token_mean(x, valid)
+            cond, x = cond + self.pooled(mean[:, 0]), (x - mean).masked_fill(pad, 0.0)
         ctx, ctx_mask = self.context(occupancy, drop_cg, x.shape[0])
         if c.attention == "knn":
             mask: AttnMask | None = NeighbourMask.knn(dequantize(ij, c.bins), valid, c.attn_k)
@@ -117,6 +126,8 @@ class TFlow(nn.Module):
         cs = self.rope.angles(ij) if self.rope is not None else None
         for blk in self.blocks:
             x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
+            if self.pooled is not None:
+                x = (x - token_mean(x, valid)).masked_fill(pad, 0.0)
         x = F.layer_norm(x, x.shape[-1:])
         if basis is None:
             out = FlowOutput(self.out(x).masked_fill(pad, 0.0))
