@@ -47,7 +47,6 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--eval-only", action="store_true")
     ap.add_argument("--steps", type=int, nargs="*", default=[], help="also sample at these")
-    ap.add_argument("--rescale", type=float, default=1.0, help="time rescale of --steps")
     ap.add_argument("--denoise", type=float, nargs="*", default=[0.05], help="one-step probes")
     ap.add_argument("--no-draws", action="store_true", help="skip the two-draw and share probe")
     a = ap.parse_args()
@@ -66,10 +65,7 @@ def main() -> None:
         res = evaluate_meshes(tflow, tvae, stats, store, val, params)
         out = {"sampled": by_source(res)}
         for steps in a.steps:
-            tf = tflow.config.rescale
-            tflow.config.__dict__["rescale"] = a.rescale  # the sampler reads it from the config
             more = evaluate_meshes(tflow, tvae, stats, store, val, params, steps=steps)
-            tflow.config.__dict__["rescale"] = tf
             out[f"sampled_{steps}"] = by_source(more)
         for t in a.denoise:
             den = evaluate_meshes(tflow, tvae, stats, store, val, params, denoise_t=t)
