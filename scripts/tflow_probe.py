@@ -2,9 +2,10 @@
 
 Reads `build/` as `dvc repro cache-latents` leaves it, trains with the given overrides (one
 process), then prints, on the val split: edge / face F1 of sampled topology (synthetic and
-real apart), the same from the true latent noised to t = 0.05 (does the flow read z_t?),
-the fraction of candidate pairs two noise draws decide differently, and the per-token share
-of each block's states. Usage:
+real apart), also at other step counts (``--steps``); the same from the true latent noised
+to the ``--denoise`` times (does the flow read z_t?); and unless ``--no-draws`` the share of
+candidate pairs two noise draws decide differently and the per-token share of each block's
+states. ``--eval-only`` scores an already trained ``--out``. Usage:
 
     .venv/bin/python scripts/tflow_probe.py --out /tmp/probe --set tflow.zt_readout=true \\
         --set tflow.train.max_steps=300
