@@ -27,9 +27,7 @@ def token_share(x: Tensor, valid: Tensor | None = None) -> float:
     rows (all rows if None)."""
     x = x.float()
     w = torch.ones(x.shape[:2], device=x.device) if valid is None else valid.float()
-    n = w.sum(1, keepdim=True).clamp_min(1.0)
-    mean = (x * w[..., None]).sum(1, keepdim=True) / n[..., None]
-    dev = ((x - mean).pow(2).sum(-1) * w).sum(1)
+    dev = ((x - token_mean(x, w)).pow(2).sum(-1) * w).sum(1)
     tot = (x.pow(2).sum(-1) * w).sum(1).clamp_min(1e-12)
     return float((dev / tot).mean())
 

@@ -134,9 +134,8 @@ def reference_scores(
     rows = {"zt05": evaluate_meshes(tflow, tvae, stats, store, indices, params, denoise_t=ZT_PROBE)}
     rows.update({a: evaluate_anchor(a, store, indices, params) for a in ANCHORS})
     keys = ("edge_f1", "face_f1")
-    return {
-        k: {**{s: mean_scores(r)[s] for s in keys}, **by_source(r, keys)} for k, r in rows.items()
-    }
+    means = {k: mean_scores(r) for k, r in rows.items()}
+    return {k: {**{s: means[k][s] for s in keys}, **by_source(r, keys)} for k, r in rows.items()}
 
 
 def eval_tflow(
