@@ -101,6 +101,7 @@ stages:
       - build/vvae/model.json
       - build/vvae/model.safetensors
       - build/vvae/val_vertices.png
+      - build/vvae/scores.json
       - build/vvae/checkpoints:
           persist: true
           cache: false
@@ -141,6 +142,7 @@ stages:
       - build/tvae/model.json
       - build/tvae/model.safetensors
       - build/tvae/val_wireframes.png
+      - build/tvae/scores.json
       - build/tvae/checkpoints:
           persist: true
           cache: false
@@ -180,7 +182,6 @@ stages:
       - build/latents/shards
       - build/latents/index.json
       - build/latents/stats.json
-    metrics:
       - build/latents/summary.json
 
   train-tflow:
@@ -222,6 +223,7 @@ stages:
       - build/tflow/model.safetensors
       - build/tflow/latent_stats.json
       - build/tflow/val_wireframes.png
+      - build/tflow/scores.json
       - build/tflow/checkpoints:
           persist: true
           cache: false
@@ -273,12 +275,13 @@ stages:
       - build/vflow/live:
           persist: true
           cache: false
+      - build/vflow/scores.json
     metrics:
       - build/vflow/metrics.json
 
   # every mesh of generate.split from its own stored points, beside the Poisson anchor
   generate:
-    cmd: lato2 eval-generate --store build/samples --models build --out build/generate/metrics.json --meshes build/generate/meshes --gallery build/generate/gallery.png --params params.yaml
+    cmd: lato2 eval-generate --store build/samples --models build --out build/generate/scores.json --meshes build/generate/meshes --gallery build/generate/gallery.png --params params.yaml
     deps:
       - build/samples/shards
       - build/samples/index.json
@@ -323,6 +326,7 @@ stages:
     outs:
       - build/generate/meshes
       - build/generate/gallery.png
+      - build/generate/scores.json
     metrics:
       - build/generate/metrics.json
 
@@ -332,7 +336,7 @@ stages:
     deps:
       - build/samples/shards
       - build/samples/index.json
-      - build/generate/metrics.json
+      - build/generate/scores.json
       - build/vvae/model.json
       - build/vvae/model.safetensors
       - build/tvae/model.json
@@ -371,8 +375,11 @@ stages:
       - topo
       - metrics
       - latents.dilation
-    metrics:
+    outs:
       - build/evaluate/tables.json:
+          cache: false
+    metrics:
+      - build/evaluate/metrics.json:
           cache: false
 
 # Training curves (dvclive). Top-level, so they are not outputs themselves: the live/ folders

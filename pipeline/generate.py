@@ -71,7 +71,9 @@ def generate(
 
 def eval_generate(
     store: StoreOpt,
-    out: Annotated[Path, typer.Option("--out", help="metrics JSON file")],
+    out: Annotated[
+        Path, typer.Option("--out", help="scores JSON file (headline: metrics.json beside it)")
+    ],
     split: Annotated[
         str | None,
         typer.Option("--split", help="train, val, test or all (default: generate.split)"),
@@ -108,11 +110,13 @@ def eval_generate(
 
 
 def evaluate(
-    out: Annotated[Path, typer.Option("--out", help="tables JSON file")],
+    out: Annotated[
+        Path, typer.Option("--out", help="tables JSON file (headline: metrics.json beside it)")
+    ],
     store: StoreOpt = Path("build/samples"),
     models: ModelsOpt = Path("build"),
     generated: Annotated[
-        Path, typer.Option("--generated", help="the generate stage's folder (metrics.json)")
+        Path, typer.Option("--generated", help="the generate stage's folder (scores.json)")
     ] = Path("build/generate"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:

@@ -46,7 +46,7 @@ def train(
     out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/tflow"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
-    """Train the T-Flow on cached T-VAE latents; val metrics (GT vertices) to OUT/metrics.json."""
+    """Train the T-Flow on cached T-VAE latents; val scores (GT vertices) to OUT/scores.json."""
     from lato2.tflow.stage import train_tflow
 
     p = params_or_exit(params)

@@ -35,7 +35,7 @@ def train(
     out: OutDirOpt = Path("build/tvae"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
-    """Train the T-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
+    """Train the T-VAE (resumes from OUT/checkpoints/last); val scores to OUT/scores.json."""
     train_stage("tvae", _echo, _train, store, out, params)
 
 

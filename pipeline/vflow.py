@@ -28,8 +28,8 @@ def train(
     out: Annotated[Path, typer.Option("--out", help="output directory")] = Path("build/vflow"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
-    """Train the V-Flow on cached V-VAE latents (point structure S); val metrics to
-    OUT/metrics.json."""
+    """Train the V-Flow on cached V-VAE latents (point structure S); val scores to
+    OUT/scores.json."""
     from lato2.vflow.stage import train_vflow
 
     p = params_or_exit(params)

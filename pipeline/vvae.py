@@ -34,7 +34,7 @@ def train(
     out: OutDirOpt = Path("build/vvae"),
     params: ParamsOpt = Path("params.yaml"),
 ) -> None:
-    """Train the V-VAE (resumes from OUT/checkpoints/last); val metrics to OUT/metrics.json."""
+    """Train the V-VAE (resumes from OUT/checkpoints/last); val scores to OUT/scores.json."""
     train_stage("vvae", _echo, _train, store, out, params)
 
 

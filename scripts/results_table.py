@@ -2,10 +2,10 @@
 
     python scripts/results_table.py [--build build] [--out docs/results.md]
 
-One compact table per stage from ``BUILD/<stage>/metrics.json`` (the model's main scores and,
+One compact table per stage from ``BUILD/<stage>/scores.json`` (the model's main scores and,
 where the file has a ``references`` dict, each no-model or classical reference beside it),
 the generation scores with the Screened Poisson anchor and the ground truth
-(``BUILD/generate/metrics.json``), and the paper's tables (``BUILD/evaluate/tables.json``).
+(``BUILD/generate/scores.json``), and the paper's tables (``BUILD/evaluate/tables.json``).
 A key a file lacks prints as "n/a"; a stage that was not built is named as such. The header
 states the machine this runs on (normally the one that ran `dvc repro`) and when the build
 files were written (their mtimes), so the page says where its numbers come from. The output
@@ -62,7 +62,7 @@ LABELS = {
 
 @dataclass(frozen=True)
 class Stage:
-    """How one ``BUILD/<folder>/metrics.json`` becomes a table."""
+    """How one ``BUILD/<folder>/scores.json`` becomes a table."""
 
     folder: str
     title: str
@@ -292,9 +292,9 @@ def render(build: Path, out: Path = Path("docs/results.md")) -> str:
     body: list[str] = []
     known = {s.folder for s in STAGES}
     for stage in STAGES:
-        path = build / stage.folder / "metrics.json"
+        path = build / stage.folder / "scores.json"
         body += stage_section(stage, read_json(path, used), path.as_posix())
-    for path in sorted(build.glob("*/metrics.json")):
+    for path in sorted(build.glob("*/scores.json")):
         if path.parent.name not in known:
             body += other_stage_section(
                 path.parent.name, read_json(path, used) or {}, path.as_posix()

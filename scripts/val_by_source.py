@@ -1,6 +1,6 @@
 """Val scores of the trained V-VAE and T-VAE, split into real and synthetic meshes.
 
-The issues' quality goals are stated on real meshes; the stages' metrics.json average the
+The issues' quality goals are stated on real meshes; the stages' scores.json average the
 whole val split (real + synthetic). Usage, after `dvc repro`:
 
     .venv/bin/python scripts/val_by_source.py [--store build/samples] [--split val]

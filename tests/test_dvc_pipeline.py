@@ -110,9 +110,14 @@ def test_training_stages_run_and_resume_as_noop(project: Path) -> None:
     tables = json.loads((project / "build/evaluate/tables.json").read_text())
     assert tables["num_meshes"] == 1 and len(tables["table5_pairs"]) == 4
     for model in ("vvae", "tvae", "tflow", "vflow"):
-        metrics = json.loads((project / "build" / model / "metrics.json").read_text())
-        assert metrics["num_meshes"] >= 1
+        scores = json.loads((project / "build" / model / "scores.json").read_text())
+        assert scores["num_meshes"] >= 1
         assert (project / "build" / model / "checkpoints").is_dir()  # persisted for resume
+    # every stage's headline together: one table that a terminal shows (173 columns before)
+    shown = json.loads(dvc("metrics", "show", "--json", cwd=project))
+    files = next(iter(shown.values()))["data"]
+    columns = {k for f in files.values() for k in _flat(f["data"])}
+    assert len(files) == 9 and len(columns) <= 40, sorted(columns)
     assert "Running stage" not in dvc("repro", cwd=project)
     for model in ("vvae", "tvae", "tflow", "vflow"):  # the curves `dvc plots show` draws
         assert (project / "build" / model / "live/plots/metrics/train/loss.tsv").is_file()
@@ -127,3 +132,12 @@ def test_exp_run_with_a_changed_training_param_retrains(project: Path) -> None:
     assert "Running stage 'train-vvae'" in out and "Running stage 'train-tvae'" not in out
     state = json.loads((project / "build/vvae/checkpoints/last/state.json").read_text())
     assert state["step"] == 3
+
+
+def _flat(d: dict, prefix: str = "") -> list[str]:
+    """The column names `dvc metrics show` makes of one metrics file (nested keys dotted)."""
+    return [
+        c
+        for k, v in d.items()
+        for c in (_flat(v, f"{prefix}{k}.") if isinstance(v, dict) else [f"{prefix}{k}"])
+    ]

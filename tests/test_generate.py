@@ -16,6 +16,7 @@ from typer.testing import CliRunner
 from lato2.config import Params, parse_params
 from lato2.config.generate import GenerateConfig
 from lato2.generate.evaluate import boundary_edge_share, quad_share
+from lato2.generate.stage import EVALUATE_HEADLINE
 from lato2.latents.stage import cache_latents
 from lato2.mesh.obj import load_obj
 from lato2.mesh.polymesh import PolyMesh
@@ -110,11 +111,11 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     r = CliRunner().invoke(app, huge)
     assert r.exit_code == 1 and "impossible" in r.output and not (tmp_path / "h.obj").exists()
     # eval-generate (the generate DVC stage's command) and evaluate
-    ev = ["eval-generate", "--store", str(store), *models, "--out", str(tmp_path / "g" / "metrics.json"),
+    ev = ["eval-generate", "--store", str(store), *models, "--out", str(tmp_path / "g" / "scores.json"),
           "--meshes", str(tmp_path / "g" / "meshes"), "--gallery", str(tmp_path / "g" / "gallery.png")]  # fmt: skip
     r = CliRunner().invoke(app, ev)
     assert r.exit_code == 0, r.output
-    g = json.loads((tmp_path / "g" / "metrics.json").read_text())
+    g = json.loads((tmp_path / "g" / "scores.json").read_text())
     for key in ("cd_l1", "cd_l2", "hd", "nc", "vertex_count_rel_err", "boundary_edge_share",
                 "gt_boundary_edge_share", "num_meshes", "poisson_cd_l1", "poisson_cd_l2",
                 "poisson_hd", "poisson_nc", "per_mesh"):  # fmt: skip
@@ -140,19 +141,21 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
 
     gen_pipeline.generate_vertices = one_vertex
     try:
-        r = CliRunner().invoke(app, [*ev[:-6], "--out", str(tmp_path / "g1" / "metrics.json"),
+        r = CliRunner().invoke(app, [*ev[:-6], "--out", str(tmp_path / "g1" / "scores.json"),
                                      "--meshes", str(tmp_path / "g1" / "meshes"),
                                      "--gallery", str(tmp_path / "g1" / "gallery.png")])  # fmt: skip
     finally:
         gen_pipeline.generate_vertices = real
     assert r.exit_code == 0, r.output
-    g1 = json.loads((tmp_path / "g1" / "metrics.json").read_text())
+    g1 = json.loads((tmp_path / "g1" / "scores.json").read_text())
     assert g1["num_meshes"] == 1 and g1["cd_l1"] == NO_SURFACE["cd_l1"]
     assert g1["per_mesh"][0]["generated"] == 1
     r = CliRunner().invoke(app, ["evaluate", "--store", str(store), *models, "--generated",
                                  str(tmp_path / "g"), "--out", str(tmp_path / "t.json")])  # fmt: skip
     assert r.exit_code == 0, r.output
     t = json.loads((tmp_path / "t.json").read_text())
+    top = json.loads((tmp_path / "metrics.json").read_text())  # the headline, beside the tables
+    assert set(top) == set(EVALUATE_HEADLINE) and top["table1_cd_l1"] == t["table1_vvae"]["cd_l1"]
     assert set(t["table5_pairs"]) == {"gt_tvae", "gt_tflow", "vvae_tflow", "vflow_tflow"}
     assert set(t["table2_generation"]) == {"ours", "poisson"}
     assert {

@@ -31,12 +31,12 @@ def _write(path: Path, obj: object) -> None:
 def _fake_build(build: Path) -> None:
     # the V-VAE's file lacks "hd": its cell must read n/a
     _write(
-        build / "vvae" / "metrics.json",
+        build / "vvae" / "scores.json",
         {"vertex_f1": 0.9123, "vertex_precision": 0.9, "vertex_recall": 0.925, "cd_l1": 0.00234,
          "num_meshes": 22},
     )  # fmt: skip
     _write(
-        build / "tflow" / "metrics.json",
+        build / "tflow" / "scores.json",
         {
             "edge_f1": 0.7321, "face_f1": 0.2841, "real_edge_f1": 0.61, "synth_edge_f1": 0.75,
             "large_edge_f1": 0.7, "cd_l1": 0.0276, "nc": 0.896, "num_meshes": 22,
@@ -47,7 +47,7 @@ def _fake_build(build: Path) -> None:
         },
     )  # fmt: skip
     _write(
-        build / "generate" / "metrics.json",
+        build / "generate" / "scores.json",
         {"cd_l1": 0.0099, "nc": 0.881, "hd": 0.067, "boundary_edge_share": 0.009,
          "gt_boundary_edge_share": 0.0001, "quad_share": 0.18, "gt_quad_share": 0.47,
          "num_polygons": 817.25, "gt_num_polygons": 1201.5, "seconds": 2.4,
@@ -95,7 +95,7 @@ def test_results_page(tmp_path: Path) -> None:
     zt05 = next(line for line in lines if "t = 0.05" in line)
     assert "| 0.9871 | 0.9512 |" in zt05 and zt05.endswith("n/a |")
     assert any("4-nearest-neighbour" in line and "0.6481" in line for line in lines)
-    assert "Not built" in text and "vflow/metrics.json" in text  # no V-Flow in this build
+    assert "Not built" in text and "vflow/scores.json" in text  # no V-Flow in this build
 
     ours = next(line for line in lines if line.startswith("| ours | 0.0099 | 0.881 |"))
     assert "817.2" in ours or "817.3" in ours

@@ -24,7 +24,7 @@ from lato2.tflow.data import FlowMesh, collate_flow, make_packs, with_basis
 from lato2.tflow.loss import tflow_loss
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, sample_topology
-from lato2.tflow.stage import train_tflow
+from lato2.tflow.stage import HEADLINE, train_tflow
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.loss import model_loss
 from lato2.tvae.model import TVAE
@@ -180,7 +180,10 @@ def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
     for r in (metrics, *refs.values()):  # the tiny project's meshes are all real
         assert r["real_num_meshes"] == metrics["num_meshes"] and r["synth_num_meshes"] == 0
         assert r["real_edge_f1"] == pytest.approx(r.get("edge_f1", metrics["edge_f1"]))
-    assert json.loads((out / "metrics.json").read_text()) == metrics
+    assert json.loads((out / "scores.json").read_text()) == metrics
+    top = json.loads((out / "metrics.json").read_text())  # the DVC metrics: the headline only
+    assert set(top) == set(HEADLINE) and top["edge_f1"] == metrics["edge_f1"]
+    assert top["knn4_edge_f1"] == metrics["references"]["knn4"]["edge_f1"]
     assert (out / "val_wireframes.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "latent_stats.json").is_file()
     pf = tmp_path / "params.yaml"

@@ -213,8 +213,10 @@ def test_train_tvae_end_to_end_then_rerun_is_deterministic(
     params = _params(salt)
     monkeypatch.setattr(tvae_stage, "calibrate_threshold", lambda *_: CALIBRATED)
     metrics = train_tvae(train_store, out, params)
-    on_disk = json.loads((out / "metrics.json").read_text())
+    on_disk = json.loads((out / "scores.json").read_text())
     assert on_disk == metrics and set(metrics) == STABLE_KEYS
+    top = json.loads((out / "metrics.json").read_text())
+    assert top == {k: metrics[k] for k in ("edge_f1", "face_f1")}  # the DVC metrics
     assert all(math.isfinite(v) for v in metrics.values())
     assert metrics["num_meshes"] == len(open_store(train_store).indices("val"))
     assert all(0.0 <= metrics[k] <= 1.0 for k in METRIC_KEYS if k.startswith(("edge", "face")))

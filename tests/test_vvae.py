@@ -336,8 +336,10 @@ def test_train_vvae_then_eval_on_unseen_store(store: Path, tmp_path: Path) -> No
     threads = torch.get_num_threads()
     metrics = train_vvae(store, out, _params(num_threads=threads + 1, train_points=500))
     assert torch.get_num_threads() == threads  # the stage's thread count does not leak
-    on_disk = json.loads((out / "metrics.json").read_text())
+    on_disk = json.loads((out / "scores.json").read_text())
     assert set(on_disk) == {*METRIC_KEYS, "num_meshes"} and on_disk == metrics
+    top = json.loads((out / "metrics.json").read_text())
+    assert top == {k: metrics[k] for k in ("vertex_f1", "cd_l1")}  # the DVC metrics
     assert on_disk["num_meshes"] == len(open_store(store).indices("val"))
     assert (out / "val_vertices.png").read_bytes()[:4] == b"\x89PNG"
     assert isinstance(load_model(out), VVAE)

@@ -2,8 +2,10 @@
 stage), `lato2 eval-generate` and `lato2 evaluate` (the paper's tables).
 
 ``generate_split`` writes ``OUT/meshes/<id>.obj`` for every mesh of ``generate.split``,
-``OUT/gallery.png`` and ``OUT/metrics.json`` (the eval-generate keys at N = 1x).
-``evaluate_tables`` writes one metrics JSON with Table 1 (V-VAE reconstruction), Table 2
+``OUT/gallery.png``, ``OUT/scores.json`` (the eval-generate keys at N = 1x) and
+``OUT/metrics.json`` (its `GENERATE_HEADLINE`, the DVC metrics).
+``evaluate_tables`` writes one JSON of tables (and ``metrics.json`` beside it, its
+`EVALUATE_HEADLINE`) with Table 1 (V-VAE reconstruction), Table 2
 (generation, ours and the Poisson anchor, read from the generate stage's metrics), Table 5
 (GT + T-VAE, GT + T-Flow, V-VAE + T-Flow, V-Flow + T-Flow) and the vertex-count control
 (median |V - N| / N per scale and the share of meshes whose V grows with N).
@@ -28,15 +30,31 @@ from lato2.generate.plot import gallery_png
 from lato2.mesh.points import save_mesh
 from lato2.tflow import evaluate as tflow_eval
 from lato2.tvae import evaluate as tvae_eval
-from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.atomic import write_bytes
 from lato2.utils.progress import progress
+from lato2.utils.scores_file import SCORES_FILE, write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vflow import evaluate as vflow_eval
 from lato2.vflow.evaluate import Sampler
 from lato2.vflow.stage import sampler_of
 from lato2.vvae import evaluate as vvae_eval
 
-METRICS_FILE = "metrics.json"
+# the Poisson anchor's scores are in the evaluate stage's headline (Table 2)
+GENERATE_HEADLINE = {"cd_l1": "cd_l1", "nc": "nc"}
+EVALUATE_HEADLINE = {
+    "table1_vertex_f1": "table1_vvae.vertex_f1",
+    "table1_cd_l1": "table1_vvae.cd_l1",
+    **{
+        f"table2_{row}_{k}": f"table2_generation.{row}.{k}"
+        for row in ("ours", "poisson")
+        for k in ("cd_l1", "nc")
+    },
+    **{
+        f"table5_{row}_cd_l1": f"table5_pairs.{row}.cd_l1"
+        for row in ("gt_tvae", "gt_tflow", "vvae_tflow", "vflow_tflow")
+    },
+    "count_increasing_share": "vertex_count.increasing_share",
+}
 
 GALLERY_FILE = "gallery.png"
 log = logging.getLogger(__name__)
@@ -64,7 +82,7 @@ def eval_generate(
 ) -> dict[str, Any]:
     """Generate every mesh of ``split`` (default ``generate.split``; "all": every mesh of the
     store, e.g. a held-out store) at N = scale x its count, score it and the Poisson anchor;
-    the summary goes to ``out``."""
+    the summary goes to ``out``, its `GENERATE_HEADLINE` to ``metrics.json`` beside it."""
     store, models = open_store(store_path), load_models(models_dir)
     split = params.generate.split if split is None else split
     sampler = sampler or sampler_of(params)
@@ -78,8 +96,8 @@ def eval_generate(
             records.append(r)
             bar.update(1)
     metrics = summarize(records)
-    if out is not None:
-        write_json(out, metrics)
+    if out is not None:  # and its headline beside it
+        write_scores(Path(out).parent, metrics, GENERATE_HEADLINE, scores_file=Path(out).name)
     if gallery is not None:
         shown = gallery_rows(records[: params.generate.gallery_meshes])
         write_bytes(gallery, gallery_png(shown))
@@ -91,7 +109,7 @@ def generate_split(
 ) -> dict[str, Any]:
     out = Path(out)
     return eval_generate(
-        store_path, out / METRICS_FILE, params, models_dir,
+        store_path, out / SCORES_FILE, params, models_dir,
         meshes_dir=out / "meshes", gallery=out / GALLERY_FILE,
     )  # fmt: skip
 
@@ -108,11 +126,12 @@ def evaluate_tables(
     params: Params,
     report: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """The paper's tables at the default scale, on ``generate.split``; written to ``out``."""
+    """The paper's tables at the default scale, on ``generate.split``; written to ``out``,
+    their `EVALUATE_HEADLINE` to ``metrics.json`` beside it."""
     say = report or log.info
     store, models = open_store(store_path), load_models(models_dir)
     idx = chosen_meshes(store, params.generate.split, params.generate.max_meshes)
-    gen = json.loads((Path(generated) / METRICS_FILE).read_text())
+    gen = json.loads((Path(generated) / SCORES_FILE).read_text())
     if [m["id"] for m in gen["per_mesh"]] != [store.ids[i] for i in idx]:
         raise ValueError(f"{generated}: generated for other meshes than generate.* selects now")
     tables: dict[str, Any] = {"split": params.generate.split, "num_meshes": len(idx)}
@@ -137,7 +156,7 @@ def evaluate_tables(
         rows["vflow_tflow"] = _surface_row(gen)
         tables["table5_pairs"] = rows
         tables["vertex_count"] = count_control(models, store, idx, params, gen)
-    write_json(out, tables)
+    write_scores(Path(out).parent, tables, EVALUATE_HEADLINE, scores_file=Path(out).name)
     return tables
 
 

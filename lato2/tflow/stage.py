@@ -3,8 +3,9 @@
 
 ``train_tflow`` writes into ``out``: ``model.json`` + ``model.safetensors``,
 ``latent_stats.json`` (the train-split T-VAE latent stats the flow samples in),
-``checkpoints/last/``, ``live/``, ``metrics.json`` (val split, ground-truth vertices, the
-keys of `eval-tvae` plus ``large_*``) and ``val_wireframes.png``.
+``checkpoints/last/``, ``live/``, ``scores.json`` (val split, ground-truth vertices, the
+keys of `eval-tvae` plus ``large_*``, ``synth_*``, ``real_*`` and ``references``),
+``metrics.json`` (its `HEADLINE`, the DVC metrics) and ``val_wireframes.png``.
 """
 
 from __future__ import annotations
@@ -33,10 +34,19 @@ from lato2.tvae.model import TVAE
 from lato2.tvae.plot import wireframe_png
 from lato2.tvae.stage import plot_indices
 from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vvae.model import VVAE
 
-METRICS_FILE = "metrics.json"
+# sampled, from the true latent at t = 0.05 (does the flow read z_t?) and the kNN-4 graph; the
+# rest (synthetic / real and large meshes apart, ball pivoting): scores.json. Only keys that
+# every store has: a store without synthetic (or real) val meshes has no synth_* (real_*).
+HEADLINE = {
+    "edge_f1": "edge_f1",
+    "face_f1": "face_f1",
+    "zt05_edge_f1": "references.zt05.edge_f1",
+    "knn4_edge_f1": "references.knn4.edge_f1",
+}
 PLOT_FILE = "val_wireframes.png"
 ZT_PROBE = 0.05  # the reference's noise level: near the data end, the answer is in z_t
 log = logging.getLogger(__name__)
@@ -114,7 +124,7 @@ def _train(
     results = evaluate_meshes(result.model, tvae, stats, store, val, params)
     metrics = split_by_size(results, cfg.max_vertices)
     metrics["references"] = reference_scores(result.model, tvae, stats, store, val, params)
-    write_json(out / METRICS_FILE, metrics)
+    write_scores(out, metrics, HEADLINE)
     shown = [results[val.index(i)] for i in plot_indices(store, val, cfg.plot_meshes)]
     write_bytes(out / PLOT_FILE, wireframe_png(shown))
     return metrics

@@ -2,7 +2,8 @@
 
 ``train_tvae`` writes into ``out``: ``model.json`` + ``model.safetensors`` (final weights, EMA
 when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss curves),
-``metrics.json`` (val split, `METRIC_KEYS` + ``num_meshes``) and ``val_wireframes.png``.
+``scores.json`` (val split, `METRIC_KEYS` + ``num_meshes``), ``metrics.json`` (its
+`HEADLINE`, the DVC metrics) and ``val_wireframes.png``.
 With ``calibrate_meshes`` the saved model's threshold is the one that maximises edge F1 on
 that many *train* meshes (`lato2.tvae.calibrate`), chosen before val is scored.
 
@@ -38,9 +39,10 @@ from lato2.tvae.model import TVAE
 from lato2.tvae.plot import wireframe_png
 from lato2.tvae.robustness import noisy_latent_scores
 from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 
-METRICS_FILE = "metrics.json"
+HEADLINE = {"edge_f1": "edge_f1", "face_f1": "face_f1"}  # the rest: scores.json
 PLOT_FILE = "val_wireframes.png"
 log = logging.getLogger(__name__)
 
@@ -146,7 +148,7 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         log.info("train-tvae: threshold %.3f (best mean edge F1 on train meshes)", t)
     results = evaluate_meshes(model, store, val, params)
     metrics = mean_scores(results)
-    write_json(out / METRICS_FILE, metrics)
+    write_scores(out, metrics, HEADLINE)
     shown = [results[val.index(i)] for i in plot_indices(store, val, cfg.plot_meshes)]
     write_bytes(out / PLOT_FILE, wireframe_png(shown))
     return metrics
@@ -189,7 +191,7 @@ def eval_tvae(
 
 
 __all__ = [
-    "METRICS_FILE",
+    "HEADLINE",
     "PLOT_FILE",
     "TopoDataset",
     "eval_tvae",

@@ -2,9 +2,10 @@
 
 ``train_vflow`` writes into ``out``: ``model.json`` + ``model.safetensors``,
 ``latent_stats.json`` (the train-split V-VAE latent stats the flow samples in),
-``checkpoints/last/``, ``live/`` and ``metrics.json``: val meshes generated from their own
+``checkpoints/last/``, ``live/``, ``scores.json`` (val meshes generated from their own
 stored points at their true vertex count, decoded by the V-VAE and scored against the true
-vertices (`lato2.vflow.evaluate`).
+vertices, beside the no-model ``references``: `lato2.vflow.evaluate`) and ``metrics.json``
+(its `HEADLINE`, the DVC metrics).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from lato2.data.store import SampleStore, open_store
 from lato2.nn.io import load_checked
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
-from lato2.utils.atomic import write_json
+from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vflow.data import VFlowDataset, collate_vflow
 from lato2.vflow.evaluate import Sampler, evaluate_meshes, mean_scores, reference_scores
@@ -29,7 +30,13 @@ from lato2.vflow.loss import loss_fn
 from lato2.vflow.model import VFlow
 from lato2.vvae.model import VVAE
 
-METRICS_FILE = "metrics.json"
+# generation's CD-L1, and decoded vertices against the true ones beside farthest-point thinning
+# of the condition (the no-model reference); the rest: scores.json
+HEADLINE = {
+    "cd_l1": "cd_l1",
+    "vertex_cd_l1": "references.flow.cd_l1",
+    "fps_vertex_cd_l1": "references.fps.cd_l1",
+}
 log = logging.getLogger(__name__)
 
 
@@ -103,7 +110,7 @@ def _train(
     results = evaluate_meshes(result.model, vvae, stats, store, val, sampler)
     refs = reference_scores(result.model, vvae, stats, store, val, sampler)
     metrics = {**mean_scores(results), "references": refs}
-    write_json(out / METRICS_FILE, metrics)
+    write_scores(out, metrics, HEADLINE)
     return metrics
 
 

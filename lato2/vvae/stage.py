@@ -2,7 +2,8 @@
 
 ``train_vvae`` writes into ``out``: ``model.json`` + ``model.safetensors`` (final weights, EMA
 when on), ``checkpoints/last/`` (resume after a kill), ``live/`` (dvclive loss curves),
-``metrics.json`` (val split, `METRIC_KEYS` + ``num_meshes``) and ``val_vertices.png``.
+``scores.json`` (val split, `METRIC_KEYS` + ``num_meshes``), ``metrics.json`` (its
+`HEADLINE`, the DVC metrics) and ``val_vertices.png``.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from lato2.nn.io import load_checked, save_model
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.utils.atomic import write_bytes, write_json
+from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vvae.batch import check_grid, model_inputs, subsample_points, train_dataset
 from lato2.vvae.calibrate import calibrate_thresholds
@@ -30,7 +32,7 @@ from lato2.vvae.loss import vvae_loss
 from lato2.vvae.model import VVAE
 from lato2.vvae.plot import reconstruction_png
 
-METRICS_FILE = "metrics.json"
+HEADLINE = {"vertex_f1": "vertex_f1", "cd_l1": "cd_l1"}  # the rest: scores.json
 PLOT_FILE = "val_vertices.png"
 log = logging.getLogger(__name__)
 
@@ -80,7 +82,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         )
     results = evaluate_meshes(model, store, val)
     metrics = mean_scores(results)
-    write_json(out / METRICS_FILE, metrics)
+    write_scores(out, metrics, HEADLINE)
     write_bytes(out / PLOT_FILE, reconstruction_png(results[: cfg.plot_meshes], fine))
     return metrics
 
