@@ -170,7 +170,6 @@ stages:
       - lato2/nn
       - lato2/sparse
       - lato2/topology
-      - lato2/train
       - lato2/tvae
       - lato2/utils
       - lato2/vvae
@@ -308,7 +307,6 @@ stages:
       - lato2/sparse
       - lato2/tflow
       - lato2/topology
-      - lato2/train
       - lato2/tvae
       - lato2/utils
       - lato2/vflow
@@ -360,7 +358,6 @@ stages:
       - lato2/sparse
       - lato2/tflow
       - lato2/topology
-      - lato2/train
       - lato2/tvae
       - lato2/utils
       - lato2/vflow

@@ -23,7 +23,7 @@ from lato2.generate.anchor import poisson_mesh
 from lato2.generate.files import load_condition
 from lato2.generate.pipeline import generate, load_models
 from lato2.mesh.normalize import bbox_transform
-from lato2.vflow.stage import sampler_of
+from lato2.vflow.sample import sampler_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

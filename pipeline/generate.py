@@ -49,7 +49,7 @@ def generate(
     N per part), in the condition's own frame."""
     from lato2.generate.files import generate_file
     from lato2.generate.pipeline import Generated
-    from lato2.vflow.stage import sampler_of
+    from lato2.vflow.sample import sampler_of
 
     p = params_or_exit(params)
 
@@ -93,7 +93,7 @@ def eval_generate(
 ) -> None:
     """Generate each stored mesh from its own points and score it beside Screened Poisson."""
     from lato2.generate.stage import eval_generate as run
-    from lato2.vflow.stage import sampler_of
+    from lato2.vflow.sample import sampler_of
 
     p = params_or_exit(params)
     sampler = sampler_of(p, steps, cfg, seed)

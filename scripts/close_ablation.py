@@ -41,7 +41,7 @@ from lato2.generate.refine import close_surface
 from lato2.generate.stage import chosen_meshes
 from lato2.mesh.polymesh import PolyMesh
 from lato2.vflow.data import condition_pool
-from lato2.vflow.stage import sampler_of
+from lato2.vflow.sample import sampler_of
 
 VARIANTS = {
     "no closing": None,

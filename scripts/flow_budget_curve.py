@@ -27,6 +27,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from lato2.config import parse_params
@@ -55,6 +56,7 @@ LINES: dict[str, list[tuple[str, str]]] = {
         ("Gaussian synth", "references.gaussian.synth_cd_l1"),
     ],
 }
+SMOOTH = 10
 YLABEL = {"tflow": "val F1 (GT vertices)", "vflow": "val decoded-vertex CD-L1"}
 
 
@@ -105,15 +107,16 @@ def _plot(flow: str, curve: dict[int, dict[str, Any]], runs: dict[int, Path]) ->
         ref = not label.startswith("flow")
         ax.plot(steps, ys, "--" if ref else "-o", label=label, lw=1 if ref else 2)
     ax.set_xscale("log")
-    ax.set_xlabel("training steps (one process, batch of params)")
+    ax.set_xlabel("training steps (one process, the params.yaml batch size)")
     ax.set_ylabel(YLABEL[flow])
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     for s in steps:
         x, y = _loss(runs[s])
-        lx.plot(x, y, lw=1, label=f"{s} steps")
+        k = min(SMOOTH, len(y))  # a moving mean: one logged batch's loss swings by 2x
+        lx.plot(x[k - 1 :], np.convolve(y, np.ones(k) / k, "valid"), lw=1, label=f"{s} steps")
     lx.set_xlabel("step")
-    lx.set_ylabel("train loss")
+    lx.set_ylabel(f"train loss (mean of {SMOOTH} logged batches)")
     lx.legend(fontsize=7)
     lx.grid(alpha=0.3)
     fig.tight_layout(rect=(0, 0, 1, 0.93))

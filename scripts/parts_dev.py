@@ -24,7 +24,7 @@ from lato2.generate.plot import GalleryRow, gallery_png
 from lato2.metrics.sampling import sample_surface
 from lato2.utils.atomic import write_bytes
 from lato2.utils.seeding import rng_for
-from lato2.vflow.stage import sampler_of
+from lato2.vflow.sample import sampler_of
 
 ROOT = Path(__file__).resolve().parents[1]
 

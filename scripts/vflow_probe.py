@@ -23,7 +23,7 @@ from lato2.nn.token_share import block_token_shares
 from lato2.sparse import padding_of
 from lato2.vflow.data import collate_vflow, vflow_mesh
 from lato2.vflow.loss import condition_subset
-from lato2.vflow.stage import load_vflow
+from lato2.vflow.sample import load_vflow
 
 TIMES = (0.3, 0.6, 0.9)
 

@@ -17,8 +17,9 @@ import torch
 
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import open_store
-from lato2.nn.io import load_model
+from lato2.nn.io import load_checked
 from lato2.vvae.batch import EVAL_KEYS, model_inputs
+from lato2.vvae.model import VVAE
 
 
 def main() -> None:
@@ -28,7 +29,7 @@ def main() -> None:
     ap.add_argument("--split", default="val")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    store, model = open_store(a.store), load_model(a.model, "model").eval()
+    store, model = open_store(a.store), load_checked(a.model, VVAE).eval()
     rows: dict[int, list[tuple[float, ...]]] = {}
     with torch.no_grad():
         for i in store.indices(a.split):

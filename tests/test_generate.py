@@ -81,7 +81,11 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     assert r.exit_code == 0, r.output
     assert "generate: structure S:" in r.output and "V-Flow + V-VAE" in r.output
     out = trimesh.load(tmp_path / "out.ply", process=False)
-    assert len(out.vertices) == 60  # generate.count_control: decode gives the count asked for
+    split = json.loads((tmp_path / "out.ply.report.json").read_text())["repaired"]
+    # generate.count_control: decode gives the count asked for (save_mesh appends a copy of
+    # a vertex for each extra fan at a bow-tie)
+    assert len(out.vertices) == 60 + split["split_vertices"]
+    assert len(np.unique(out.vertices, axis=0)) == 60
     lo, hi = fox.vertices.min(0), fox.vertices.max(0)
     slack = (hi - lo).max() / p.grid.latent_res  # S's cells reach a cell past the points
     assert (out.vertices >= lo - slack).all() and (out.vertices <= hi + slack).all()

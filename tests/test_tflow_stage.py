@@ -210,7 +210,9 @@ def test_train_eval_connect_end_to_end(tmp_path: Path) -> None:
     )
     assert r.exit_code == 0, r.output
     back = load_obj(tmp_path / "fox.obj")
-    assert np.allclose(back.vertices, fox, atol=1e-4)  # mapped back to the input's frame
+    assert np.allclose(back.vertices[: len(fox)], fox, atol=1e-4)  # in the input's frame
+    split = json.loads((tmp_path / "fox.obj.report.json").read_text())["repaired"]
+    assert len(back.vertices) == len(fox) + split["split_vertices"]  # bow-tie copies appended
     (tmp_path / "bad.xyz").write_text("1 2\n3 4\n")
     bad = CliRunner().invoke(
         app, [*con, str(tmp_path / "bad.xyz"), "--out", str(tmp_path / "b.obj")]

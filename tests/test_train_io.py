@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -18,6 +21,8 @@ from lato2.nn.io import (
     save_model,
 )
 from lato2.train.toy import ToyMLP
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class _Cfg(BaseModel):
@@ -65,13 +70,34 @@ def test_pydantic_and_tuple_args_and_tied_weights_revive(tmp_path):
     assert torch.equal(loaded.a.weight, model.a.weight)
 
 
-def test_refuses_classes_outside_lato2():
-    with pytest.raises(ModelIOError, match="only lato2 models"):
-        build_model({"class": "os:system", "args": {"command": "true"}})
-    with pytest.raises(ModelIOError, match="not a registered model"):
-        build_model({"class": "lato2.utils.atomic:write_text", "args": {}})
-    with pytest.raises(ModelIOError, match="cannot import"):
-        build_model({"class": "lato2.no_such_module:X", "args": {}})
+def test_builds_only_registered_classes():
+    for key in ("os:system", "lato2.utils.atomic:write_text", "lato2.no_such_module:X"):
+        with pytest.raises(ModelIOError, match=f"{key} is not a registered model class"):
+            build_model({"class": key, "args": {"command": "true"}})
+
+
+def test_loading_imports_no_module(tmp_path):
+    """The json names a class; loading does not import its module (layer 4 would then load
+    layers 6 and 7 behind the layer test's back): a class whose package was never imported
+    is an error naming it, and `load_checked` with the class imported loads it."""
+    with torch.random.fork_rng():  # later tests' random inits stay as they were
+        save_model(ToyMLP(hidden=5), tmp_path)
+    code = (
+        "import sys\n"
+        "from lato2.nn.io import ModelIOError, load_checked, load_model\n"
+        "try:\n"
+        f"    load_model({str(tmp_path)!r})\n"
+        "except ModelIOError as e:\n"
+        "    print(e)\n"
+        "print('lato2.train.toy' in sys.modules)\n"
+        "from lato2.train.toy import ToyMLP\n"
+        f"print(type(load_checked({str(tmp_path)!r}, ToyMLP)).__name__)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    ).stdout.splitlines()
+    assert "lato2.train.toy:ToyMLP is not a registered model class" in out[0]
+    assert out[1:] == ["False", "ToyMLP"]
 
 
 def test_unregistered_model_cannot_be_saved(tmp_path):

@@ -28,7 +28,7 @@ from lato2.metrics.sampling import triangle_frames
 from lato2.metrics.surface import surface_metrics
 from lato2.tvae.evaluate import NO_SURFACE
 from lato2.vflow.data import condition_pool
-from lato2.vflow.evaluate import Sampler
+from lato2.vflow.sample import Sampler
 
 ITEM_KEYS = ("points", "normals", "mode", "vertices", "faces_poly_index", "faces_poly_size")
 SURFACE_KEYS = ("cd_l1", "cd_l2", "hd", "nc")
@@ -91,7 +91,8 @@ def evaluate_mesh(
     s: dict[str, Any] = dict(surface_scores(ours, truth, params))
     s.update(
         requested=n,
-        generated=ours.num_vertices,
+        # distinct positions: a bow-tie split (`make_edge_manifold`) copies a vertex, it adds none
+        generated=len(np.unique(ours.vertices, axis=0)),
         boundary_edge_share=boundary_edge_share(ours),
         gt_boundary_edge_share=boundary_edge_share(truth),
         quad_share=quad_share(ours),

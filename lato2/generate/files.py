@@ -22,7 +22,7 @@ from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.points import MESH_FORMATS, POINT_FORMATS, load_points, save_mesh
 from lato2.metrics.sampling import sample_surface
 from lato2.utils.seeding import rng_for
-from lato2.vflow.evaluate import Sampler
+from lato2.vflow.sample import Sampler
 
 MESH_ONLY = (".glb", ".gltf", ".stl", ".off")
 
@@ -86,5 +86,5 @@ def generate_file(
                            "generate", report)  # fmt: skip
     else:
         g = generate(x, nrm, num_vertices, models, params, sampler, "generate", report)
-    save_mesh(out, g.mesh.with_vertices(g.mesh.vertices * scale + centre))
+    save_mesh(out, g.mesh.with_vertices(g.mesh.vertices * scale + centre), reference=pts)
     return g

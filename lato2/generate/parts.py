@@ -24,8 +24,9 @@ from lato2.edit.stitch import stitch
 from lato2.generate.pipeline import Generated, Models
 from lato2.generate.refine import close_surface, refine_vertices
 from lato2.grid import voxelize
+from lato2.mesh.manifold import make_edge_manifold
 from lato2.tflow.connect import connect_loaded
-from lato2.vflow.evaluate import Sampler, generate_vertices
+from lato2.vflow.sample import Sampler, generate_vertices
 from lato2.vflow.structure import PointStructure
 
 CONNECT = ("union", "stitch")
@@ -137,5 +138,6 @@ def generate_parts(
             meshes.append(m.with_vertices(f.from_part(m.vertices)))
         mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
     mesh = close_surface(mesh, params.generate, points, normals).without_unused()
+    mesh, _ = make_edge_manifold(mesh)  # as `generate`: the written mesh is the scored one
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

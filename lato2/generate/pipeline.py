@@ -20,14 +20,14 @@ import numpy as np
 from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.generate.refine import close_surface, refine_vertices
+from lato2.mesh.manifold import make_edge_manifold
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_loaded, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tvae.model import TVAE
-from lato2.vflow.evaluate import Sampler, generate_vertices
 from lato2.vflow.model import VFlow
-from lato2.vflow.stage import load_vflow
+from lato2.vflow.sample import Sampler, generate_vertices, load_vflow
 from lato2.vflow.structure import PointStructure, StructureFn
 from lato2.vvae.model import VVAE
 
@@ -128,7 +128,8 @@ def generate(
         v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
         structure=cells if same_grid else None, key=key,
     )  # fmt: skip
-    mesh = close_surface(mesh, g, points, normals).without_unused()
+    # edge-manifold where the faces are made, so the scores describe the mesh that is written
+    mesh, _ = make_edge_manifold(close_surface(mesh, g, points, normals).without_unused())
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)

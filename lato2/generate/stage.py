@@ -35,8 +35,7 @@ from lato2.utils.progress import progress
 from lato2.utils.scores_file import SCORES_FILE, write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vflow import evaluate as vflow_eval
-from lato2.vflow.evaluate import Sampler
-from lato2.vflow.stage import sampler_of
+from lato2.vflow.sample import Sampler, sampler_of
 from lato2.vvae import evaluate as vvae_eval
 
 # the Poisson anchor's scores are in the evaluate stage's headline (Table 2)
@@ -92,7 +91,7 @@ def eval_generate(
         for i in idx:
             r = evaluate_mesh(models, store, i, params, sampler, scale)
             if meshes_dir is not None:
-                save_mesh(Path(meshes_dir) / f"{r.id}.obj", r.ours)
+                save_mesh(Path(meshes_dir) / f"{r.id}.obj", r.ours, reference=r.points)
             records.append(r)
             bar.update(1)
     metrics = summarize(records)

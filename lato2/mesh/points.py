@@ -3,19 +3,23 @@
 `connect` takes a bare vertex set and `generate` a condition cloud; both accept the formats
 people keep such data in: PLY (faces, if any, ignored), OBJ (``v`` lines; faces ignored),
 XYZ / TXT (whitespace columns ``x y z [nx ny nz]``) and NPY (``[N,3]`` or ``[N,6]``). Each
-failure is a `MeshFormatError` with a one-line reason.
+failure is a `MeshFormatError` with a one-line reason. A mesh goes out edge-manifold and
+with its quality report beside it (`save_mesh`): the project's rule for every mesh it writes.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from lato2.mesh.io import MeshFormatError
+from lato2.mesh.manifold import make_edge_manifold
 from lato2.mesh.obj import save_obj
 from lato2.mesh.polymesh import PolyMesh
-from lato2.utils.atomic import atomic_path
+from lato2.mesh.quality import quality_report
+from lato2.utils.atomic import atomic_path, write_json
 
 POINT_FORMATS = (".ply", ".obj", ".xyz", ".txt", ".npy")
 MESH_FORMATS = (".obj", ".ply", ".glb")
@@ -78,18 +82,38 @@ def load_points(path: str | Path) -> tuple[np.ndarray, np.ndarray | None]:
     return a, normals
 
 
-def save_mesh(path: str | Path, mesh: PolyMesh) -> None:
-    """OBJ keeps the polygons; PLY and GLB go through trimesh as fan triangles. Atomic."""
+def report_path(path: str | Path) -> Path:
+    """Where `save_mesh` puts a mesh's quality report: ``out.obj`` -> ``out.obj.report.json``."""
+    return Path(f"{path}.report.json")
+
+
+def save_mesh(
+    path: str | Path, mesh: PolyMesh, reference: np.ndarray | None = None, report: bool = True
+) -> dict[str, Any] | None:
+    """Write ``mesh`` made edge-manifold (`lato2.mesh.manifold.make_edge_manifold`; a mesh
+    that already is one is written as it is) and, with ``report``, its quality report
+    (`lato2.mesh.quality.quality_report` against ``reference`` points, in the mesh's frame,
+    plus the repair's counts under ``repaired``) to `report_path`; returns the report.
+
+    OBJ keeps the polygons; PLY and GLB go through trimesh as fan triangles. Each file is
+    atomic, the report written after the mesh, so a report always describes a whole mesh.
+    """
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in MESH_FORMATS:
         raise MeshFormatError(f"{path}: unsupported output {ext!r} (use {', '.join(MESH_FORMATS)})")
+    mesh, repaired = make_edge_manifold(mesh)
     if ext == ".obj":
         save_obj(path, mesh)
-        return
-    import trimesh
+    else:
+        import trimesh
 
-    tris, _ = mesh.triangulate()
-    tm = trimesh.Trimesh(mesh.vertices, tris, process=False)
-    with atomic_path(path) as tmp:
-        tm.export(str(tmp), file_type=ext[1:])
+        tris, _ = mesh.triangulate()
+        tm = trimesh.Trimesh(mesh.vertices, tris, process=False)
+        with atomic_path(path) as tmp:
+            tm.export(str(tmp), file_type=ext[1:])
+    if not report:
+        return None
+    out = {**quality_report(mesh, reference), "repaired": repaired}
+    write_json(report_path(path), out)
+    return out

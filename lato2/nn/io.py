@@ -1,15 +1,17 @@
 """Models on disk as ``name.json`` (class + constructor args) plus ``name.safetensors``.
 
 A model class opts in with one line, ``@register_model``: the decorator records the arguments
-each instance was built with, so saving needs no per-model code. Loading never executes code
-named by the JSON: it only instantiates classes in the registry, and the only modules it will
-import to fill the registry are inside the ``lato2`` package.
+each instance was built with, so saving needs no per-model code, and enters the class in the
+registry that loading reads. Loading never executes code named by the JSON and never imports
+a module: it only instantiates a class that its package registered when it was imported. This
+layer (4) therefore loads the families' models (layers 6 and 7) without importing them, so
+the import order the layer test reads is the real one; the caller imports the model class
+(`load_checked` takes it), and a checkpoint of a class never imported is an error naming it.
 """
 
 from __future__ import annotations
 
 import functools
-import importlib
 import inspect
 import json
 import sys
@@ -122,24 +124,18 @@ def save_model(model: nn.Module, directory: str | Path, name: str = "model") -> 
 
 
 # Model modules that moved: a model.json written before the move (a teammate's DVC cache)
-# still loads. Only lato2 modules are ever imported, whatever the json says.
+# still loads, as the class registered under the new name.
 MOVED_MODULES = {"lato2.models.vvae": "lato2.vvae.model", "lato2.models.tvae": "lato2.tvae.model"}
 
 
 def _resolve(key: str) -> type[nn.Module]:
     module, _, name = key.partition(":")
     key = f"{MOVED_MODULES.get(module, module)}:{name}"
-    if key in _REGISTRY:
-        return _REGISTRY[key]
-    module = key.partition(":")[0]
-    if module != "lato2" and not module.startswith("lato2."):
-        raise ModelIOError(f"refusing to import {module!r}: only lato2 models can be loaded")
-    try:
-        importlib.import_module(module)
-    except ImportError as exc:
-        raise ModelIOError(f"cannot import model module {module!r}: {exc}") from None
     if key not in _REGISTRY:
-        raise ModelIOError(f"{key} is not a registered model class")
+        raise ModelIOError(
+            f"{key} is not a registered model class: import {key.partition(':')[0]} (its "
+            "@register_model fills the registry) before loading, or use load_checked(path, cls)"
+        )
     return _REGISTRY[key]
 
 

@@ -170,5 +170,5 @@ def connect_file(
         raise ValueError(f"{vertices_path}: {len(pts)} vertices; a mesh needs at least 3")
     centre, scale = bbox_transform(pts, str(vertices_path))
     mesh = connect((pts - centre) / scale, tflow_dir, tvae_dir, params, steps, seed)
-    save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre))
+    save_mesh(out, mesh.with_vertices(mesh.vertices * scale + centre), reference=pts)
     return len(pts), mesh.num_faces

@@ -22,9 +22,9 @@ from lato2.data.store import SampleStore
 from lato2.tflow.connect import decode_sample, face_config, predict_edges
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, denoise_topology
-from lato2.train import to_device
 from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
 from lato2.tvae.model import TVAE
+from lato2.utils.device import to_device
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs
 from lato2.vvae.model import VVAE, decoded_vertices
 

@@ -1,7 +1,7 @@
 """Shared trainer: `fit` (AdamW, schedule, EMA, DDP, dvclive, checkpoints with exact resume)."""
 
 from lato2.train.errors import NonFiniteLossError, ResumeMismatchError
-from lato2.train.trainer import EvalFn, LossFn, TrainResult, fit, to_device
+from lato2.train.trainer import EvalFn, LossFn, TrainResult, fit
 
 __all__ = [
     "EvalFn",
@@ -10,5 +10,4 @@ __all__ = [
     "ResumeMismatchError",
     "TrainResult",
     "fit",
-    "to_device",
 ]

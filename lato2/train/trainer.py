@@ -38,6 +38,7 @@ from lato2.train.live import LiveLogger
 from lato2.train.rng import capture_rng, restore_rng, seed_all
 from lato2.train.sampler import StepBatchSampler
 from lato2.train.schedule import lr_at
+from lato2.utils.device import to_device
 from lato2.utils.seeding import stable_hash
 
 LossFn = Callable[[nn.Module, Any], tuple[torch.Tensor, Mapping[str, float]]]
@@ -55,17 +56,6 @@ class TrainResult:
     train_metrics: dict[str, float] = field(default_factory=dict)
     val_metrics: dict[str, float] = field(default_factory=dict)
     steps_per_s: float = 0.0
-
-
-def to_device(batch: Any, device: torch.device) -> Any:
-    """Move every tensor inside nested dicts/lists/tuples; other leaves (ids) stay as they are."""
-    if isinstance(batch, torch.Tensor):
-        return batch.to(device, non_blocking=True)
-    if isinstance(batch, Mapping):
-        return {k: to_device(v, device) for k, v in batch.items()}
-    if isinstance(batch, (list, tuple)):
-        return type(batch)(to_device(v, device) for v in batch)
-    return batch
 
 
 def _batch_ids(batch: Any) -> list[object] | None:

@@ -7,7 +7,6 @@ requested one. Sampling is seeded per mesh id, so scores do not depend on which 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -19,63 +18,15 @@ from lato2.data.store import SampleStore
 from lato2.flow import generator_for, noise_like
 from lato2.grid import voxelize
 from lato2.metrics.scores import mean_scores as mean_of
-from lato2.sparse import SparseTensor
 from lato2.utils.seeding import rng_for
 from lato2.vflow.condition import farthest_points
 from lato2.vflow.data import condition_pool
 from lato2.vflow.model import VFlow
-from lato2.vflow.sample import on_cells, sample_latent
+from lato2.vflow.sample import Sampler, decode_latent, generate_vertices, on_cells
 from lato2.vvae.evaluate import score_mesh
-from lato2.vvae.model import VVAE, decoded_vertices
+from lato2.vvae.model import VVAE
 
 METRIC_KEYS = ("vertex_precision", "vertex_recall", "vertex_f1", "cd_l1", "hd", "count_rel_err")
-
-
-@dataclass(frozen=True)
-class Sampler:
-    """How a flow is sampled: Euler steps, CFG weight, time rescale, seed, S's dilation."""
-
-    steps: int
-    cfg: float
-    rescale: float
-    seed: int
-    dilation: int = 0
-    count_decode: bool = False  # the V-VAE keeps the N most probable voxels (`VVAE.decode`)
-
-
-@torch.no_grad()
-def generate_vertices(
-    vflow: VFlow,
-    vvae: VVAE,
-    stats: LatentStats,
-    points: np.ndarray,
-    normals: np.ndarray | None,
-    num_vertices: int,
-    sampler: Sampler,
-    key: str,
-    structure_points: np.ndarray | None = None,
-    oversample: int = 1,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """S from the cloud (``structure_points``, default ``points``), the V-Flow's latent on
-    S for the condition ``points`` (+ ``normals``), the V-VAE's decoding: (S cells [C,3],
-    fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]. With count control at
-    decoding the V-VAE keeps ``oversample`` x ``num_vertices`` voxels (candidates that
-    `lato2.generate.refine.thin` brings back to the count); the V-Flow's count factor is
-    ``num_vertices`` either way."""
-    src = points if structure_points is None else structure_points
-    cells = point_cells(src, vflow.config.latent_res, sampler.dilation)
-    z = sample_latent(
-        vflow, stats, cells, points, normals, num_vertices,
-        sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
-    )  # fmt: skip
-    count = num_vertices * oversample if sampler.count_decode else None
-    return (cells, *decode_latent(vvae, z, count))
-
-
-def decode_latent(vvae: VVAE, z: SparseTensor, count: int | None) -> tuple[np.ndarray, np.ndarray]:
-    """The V-VAE's fine cells ``[n,3]`` and vertex positions ``[n,3]`` of one latent (the
-    ``count`` most probable voxels, or its thresholds' choice when None)."""
-    return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0]
 
 
 def evaluate_meshes(

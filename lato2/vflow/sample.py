@@ -6,18 +6,62 @@ sampler runs t from 1 to 0 (`lato2.flow.sample`), with classifier-free guidance
 ``(1 + w) v_cond - w v_uncond`` (`lato2.flow.guided`; the unconditional pass sees the null
 token, as in training's dropped condition). The result is denormalised with the
 train-split stats the flow was trained on.
+
+This module is the V-Flow's whole inference side: how a flow is sampled (`Sampler`, read
+from params by `sampler_of`), its loading (`load_vflow`), the latent, and its V-VAE
+decoding into vertices (`generate_vertices`). Generation and the `train-vflow` scores both
+call it; it imports no training code, so `lato2 generate` never loads the trainer.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 import torch
 
+from lato2.config import Params
+from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import generator_for, guided, noise_like, sample
+from lato2.nn.io import load_checked
 from lato2.sparse import SparseTensor
 from lato2.vflow.loss import condition_subset
 from lato2.vflow.model import VFlow
+from lato2.vvae.model import VVAE, decoded_vertices
+
+
+@dataclass(frozen=True)
+class Sampler:
+    """How a flow is sampled: Euler steps, CFG weight, time rescale, seed, S's dilation."""
+
+    steps: int
+    cfg: float
+    rescale: float
+    seed: int
+    dilation: int = 0
+    count_decode: bool = False  # the V-VAE keeps the N most probable voxels (`VVAE.decode`)
+
+
+def sampler_of(params: Params, steps: int | None = None, cfg: float | None = None,
+               seed: int | None = None) -> Sampler:  # fmt: skip
+    """The `Sampler` that params name; a command's ``--steps``/``--cfg``/``--seed`` override
+    (None keeps the params' value)."""
+    v = params.vflow
+    return Sampler(
+        v.steps if steps is None else steps,
+        v.cfg if cfg is None else cfg,
+        v.rescale,
+        params.seed if seed is None else seed,
+        params.latents.dilation,
+        params.generate.count_control == "decode",
+    )
+
+
+def load_vflow(directory: str | Path) -> tuple[VFlow, LatentStats]:
+    """A `train-vflow` folder's flow and the train-split latent stats it samples in."""
+    return load_checked(directory, VFlow), LatentStats.load(directory)
 
 
 def condition_tensors(
@@ -81,3 +125,38 @@ def sample_latent(
     mean = torch.as_tensor(stats.mean, dtype=z.dtype, device=device)
     std = torch.as_tensor(stats.std, dtype=z.dtype, device=device)
     return shell.replace(z * std + mean)
+
+
+@torch.no_grad()
+def generate_vertices(
+    vflow: VFlow,
+    vvae: VVAE,
+    stats: LatentStats,
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    num_vertices: int,
+    sampler: Sampler,
+    key: str,
+    structure_points: np.ndarray | None = None,
+    oversample: int = 1,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """S from the cloud (``structure_points``, default ``points``), the V-Flow's latent on
+    S for the condition ``points`` (+ ``normals``), the V-VAE's decoding: (S cells [C,3],
+    fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]. With count control at
+    decoding the V-VAE keeps ``oversample`` x ``num_vertices`` voxels (candidates that
+    `lato2.generate.refine.thin` brings back to the count); the V-Flow's count factor is
+    ``num_vertices`` either way."""
+    src = points if structure_points is None else structure_points
+    cells = point_cells(src, vflow.config.latent_res, sampler.dilation)
+    z = sample_latent(
+        vflow, stats, cells, points, normals, num_vertices,
+        sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
+    )  # fmt: skip
+    count = num_vertices * oversample if sampler.count_decode else None
+    return (cells, *decode_latent(vvae, z, count))
+
+
+def decode_latent(vvae: VVAE, z: SparseTensor, count: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """The V-VAE's fine cells ``[n,3]`` and vertex positions ``[n,3]`` of one latent (the
+    ``count`` most probable voxels, or its thresholds' choice when None)."""
+    return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0]

@@ -25,9 +25,10 @@ from lato2.train.stage_fit import fit_stage
 from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vflow.data import VFlowDataset, collate_vflow
-from lato2.vflow.evaluate import Sampler, evaluate_meshes, mean_scores, reference_scores
+from lato2.vflow.evaluate import evaluate_meshes, mean_scores, reference_scores
 from lato2.vflow.loss import loss_fn
 from lato2.vflow.model import VFlow
+from lato2.vflow.sample import sampler_of
 from lato2.vvae.model import VVAE
 
 # generation's CD-L1, and decoded vertices against the true ones beside farthest-point thinning
@@ -52,19 +53,6 @@ def check_models(params: Params, store: SampleStore, vvae: VVAE) -> None:
         raise ValueError(
             f"vflow.latent_res {cfg.latent_res}: the store has {res}, the V-VAE {vvae.latent_res}"
         )
-
-
-def sampler_of(params: Params, steps: int | None = None, cfg: float | None = None,
-               seed: int | None = None) -> Sampler:  # fmt: skip
-    v = params.vflow
-    return Sampler(
-        v.steps if steps is None else steps,
-        v.cfg if cfg is None else cfg,
-        v.rescale,
-        params.seed if seed is None else seed,
-        params.latents.dilation,
-        params.generate.count_control == "decode",
-    )
 
 
 def train_vflow(
@@ -112,7 +100,3 @@ def _train(
     metrics = {**mean_scores(results), "references": refs}
     write_scores(out, metrics, HEADLINE)
     return metrics
-
-
-def load_vflow(directory: str | Path) -> tuple[VFlow, LatentStats]:
-    return load_checked(directory, VFlow), LatentStats.load(directory)

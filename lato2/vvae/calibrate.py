@@ -17,7 +17,7 @@ import torch
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics.threshold import best_threshold, f1_curve
-from lato2.train import to_device
+from lato2.utils.device import to_device
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs
 from lato2.vvae.model import VVAE
 

@@ -16,7 +16,7 @@ from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics import vertex_metrics
 from lato2.metrics.scores import mean_scores as mean_of
-from lato2.train import to_device
+from lato2.utils.device import to_device
 from lato2.vvae.batch import EVAL_KEYS, check_grid, model_inputs
 from lato2.vvae.model import VVAE, decoded_vertices
 
