@@ -333,8 +333,8 @@ generate:
   num_threads: 0  # torch default: every core (one process; inference only)
   # geometric refinement (lato2/generate/refine.py; docs/experiments.md, Session 11):
   # decode 4N voxels and keep N by farthest-point sampling, snap them onto the condition,
-  # close the short holes after the T-Flow. vertex_oversample 1 + snap/close_holes false =
-  # the paper's path
+  # close the short holes after the T-Flow. vertex_oversample 1 + snap/close.close_holes
+  # false = the paper's path
   vertex_oversample: 4
   snap: true
   snap_neighbours: 8
@@ -344,18 +344,22 @@ generate:
   spread_iterations: 3
   spread_step: 0.5
   spread_neighbours: 6
-  close_holes: true
-  max_hole_edges: 256
-  fill_unit: triangle  # keep each fill triangle that cuts nothing (or: loop, all or none)
-  drop_self_intersecting: true  # drop the generated faces that cut another, then close
-  # after the closing, regrow_rounds times drop the faces that block a hole's fill and
-  # close again; then normal_flip_passes passes of edge flips toward the condition's
-  # normals. min_normal_agreement > 0 first drops the faces that lean off the condition's
-  # surface (mean |cos| below it): |NC| up, but vertices can end on no face; 0.4 loses
-  # about 2.5% of them (docs/experiments.md, Session 14); 0 = off
+  # the hole closing after the T-Flow (lato2/config/close.py: the rules editing shares);
+  # close_holes false also skips min_normal_agreement and the flips below
+  close:
+    close_holes: true
+    max_hole_edges: 256
+    fill_unit: triangle  # keep each fill triangle that cuts nothing (or: loop, all or none)
+    drop_self_intersecting: true  # drop the generated faces that cut another, then close
+    regrow_rounds: 3  # drop the faces that block a hole's fill, close again
+    centre_fill: true  # then a fan from a new centre vertex closes each hole left, if it cuts nothing
+    refill_plain: false  # needs parts: generation has none (editing's is true)
+    bridge: false  # needs parts, as refill_plain
+  # min_normal_agreement > 0 first drops the faces that lean off the condition's surface
+  # (mean |cos| below it): |NC| up, but vertices can end on no face; 0.4 loses about 2.5%
+  # of them (docs/experiments.md, Session 14); 0 = off. After the closing,
+  # normal_flip_passes passes of edge flips toward the condition's normals
   min_normal_agreement: 0.4
-  regrow_rounds: 3
-  centre_fill: true  # then a fan from a new centre vertex closes each hole left, if it cuts nothing
   normal_flip_passes: 4
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)
@@ -366,12 +370,15 @@ edit:
   drop_repeated_faces: true  # stitching drops polygons that repeat another's corners
   hold_together: retry  # off | retry | always: keep junction faces that hold an input's pieces on
   reattach: join  # off | join | fits: put back dropped input faces that reconnect a piece
-  close_holes: true
-  max_hole_edges: 256
-  fill_unit: triangle
-  drop_self_intersecting: true  # the regenerated faces only; input faces are kept
-  regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
-  refill_plain: true  # each closing ends with a plain fill of the loops still open
-  centre_fill: true  # last, a fan from a new centre vertex closes each hole left, if it cuts nothing
-  bridge: false  # join the loops of two inputs into one band before filling
+  # the hole closing around the regenerated vertices (lato2/config/close.py: the rules
+  # generation shares; the parts: the inputs, or the moved and unmoved vertices)
+  close:
+    close_holes: true
+    max_hole_edges: 256
+    fill_unit: triangle
+    drop_self_intersecting: true  # the regenerated faces only; input faces are kept
+    regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
+    centre_fill: true  # last, a fan from a new centre vertex closes each hole left, if it cuts nothing
+    refill_plain: true  # each closing ends with a plain fill of the loops still open
+    bridge: false  # join the loops of two inputs into one band before filling
   drop_islands: true  # drop regenerated patches that touch no input face

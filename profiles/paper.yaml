@@ -102,4 +102,5 @@ generate:
   # (lato2/generate/refine.py is the CPU default's fix for a V-Flow that places no vertex)
   vertex_oversample: 1
   snap: false
-  close_holes: false
+  close:
+    close_holes: false

@@ -1,17 +1,17 @@
 """Hole closing after the T-Flow, step by step (docs/experiments.md, Session 12).
 
-Each mesh of the store is generated once with `generate.close_holes` off (the default
+Each mesh of the store is generated once with `generate.close.close_holes` off (the default
 models, the default sampler), and the same surface is then closed in each way below and
 scored against the store's mesh: no closing; each loop's fill taken whole or not at all
-(`fill_unit: loop`); each fill triangle that cuts nothing (`triangle`); + the generated faces
-that cut another face dropped first (`drop_self_intersecting`); + a 4-edge hole among quads
-filled as one quad (`close_holes(quads=True)`, session 12's default); + holes reopened where
-a fold blocks their fill (`generate.regrow_rounds`); + the holes still open fanned from a
-new centre vertex (`generate.centre_fill`, session 14); + triangle pairs flipped toward the
-condition's normals (`generate.normal_flip_passes`, session 13); + the faces that lean off
-the condition's surface dropped first (`generate.min_normal_agreement: 0.4`, session 14:
-the default, i.e. `lato2.generate.refine.close_surface` itself); and, instead, the same
-filter at 0.65.
+(`close.fill_unit: loop`); each fill triangle that cuts nothing (`triangle`); + the generated
+faces that cut another face dropped first (`close.drop_self_intersecting`); + a 4-edge hole
+among quads filled as one quad (`repair(quads=True)`, session 12's default); + holes reopened
+where a fold blocks their fill (`generate.close.regrow_rounds`); + the holes still open fanned
+from a new centre vertex (`generate.close.centre_fill`, session 14); + triangle pairs flipped
+toward the condition's normals (`generate.normal_flip_passes`, session 13); + the faces that
+lean off the condition's surface dropped first (`generate.min_normal_agreement: 0.4`,
+session 14: the default, i.e. `lato2.generate.refine.close_surface` itself); and, instead,
+the same filter at 0.65.
 
     python scripts/close_ablation.py --store build/samples --models build --out F [--split all]
 """
@@ -28,8 +28,6 @@ import numpy as np
 from lato2.config import load_params
 from lato2.config.generate import GenerateConfig
 from lato2.data.store import open_store
-from lato2.edit.merge import repair
-from lato2.edit.quality import self_intersecting_mask
 from lato2.generate.evaluate import (
     boundary_edge_share,
     evaluate_mesh,
@@ -40,6 +38,8 @@ from lato2.generate.pipeline import load_models
 from lato2.generate.refine import close_surface
 from lato2.generate.stage import chosen_meshes
 from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.intersect import self_intersecting_mask
+from lato2.topology.repair import repair
 from lato2.vflow.data import condition_pool
 from lato2.vflow.sample import sampler_of
 
@@ -50,7 +50,7 @@ VARIANTS = {
     "+ drop crossing faces": dict(unit="triangle", drop=True, quads=False),
     "+ quad holes": dict(unit="triangle", drop=True, quads=True),
     "+ regrow": dict(
-        lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0, "centre_fill": False}
+        lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0}, close={"centre_fill": False}
     ),
     "+ centre fans": dict(lib={"min_normal_agreement": 0.0, "normal_flip_passes": 0}),
     "+ normal flips": dict(lib={"min_normal_agreement": 0.0}),
@@ -65,10 +65,11 @@ def closed(mesh: PolyMesh, c: dict | None, g: GenerateConfig, pts, nrm) -> PolyM
     if c is None or not polys:
         return mesh
     if "lib" in c:  # the library's own closing, with the row's overrides
-        return close_surface(mesh, g.model_copy(update={"close_holes": True, **c["lib"]}), pts, nrm)
+        close = g.close.model_copy(update={"close_holes": True, **c.get("close", {})})
+        return close_surface(mesh, g.model_copy(update={"close": close, **c["lib"]}), pts, nrm)
     every = np.ones(len(v), bool)
-    max_edges = g.max_hole_edges
-    new, fill = repair(v, [], polys, every, None, max_edges, c["unit"], c["drop"], quads=c["quads"])
+    rules = {"fill_unit": c["unit"], "drop_self_intersecting": c["drop"], "regrow_rounds": 0}
+    new, fill = repair(v, [], polys, every, None, g.close.model_copy(update=rules), c["quads"])
     return PolyMesh.from_polygons(v, [*new, *fill])
 
 
@@ -82,7 +83,8 @@ def main() -> None:
     a = ap.parse_args()
     base = load_params(a.params)
     g = base.generate
-    params = base.model_copy(update={"generate": g.model_copy(update={"close_holes": False})})
+    off = g.model_copy(update={"close": g.close.model_copy(update={"close_holes": False})})
+    params = base.model_copy(update={"generate": off})
     store, models = open_store(a.store), load_models(a.models)
     split = g.split if a.split is None else a.split
     idx = chosen_meshes(store, None if split == "all" else split, 0 if a.split else g.max_meshes)

@@ -26,9 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import load_params
+from lato2.config.profile import deep_merge
 from lato2.edit.merge import Edit, Models
 from lato2.edit.plot import edits_png
-from lato2.edit.quality import boundary_edges, components_touching, self_intersecting_faces
+from lato2.edit.quality import boundary_edges, components_touching
 from lato2.edit.region import transition_faces
 from lato2.edit.selection import select_vertices
 from lato2.edit.stage import read_mesh, transform_report
@@ -36,6 +37,7 @@ from lato2.edit.stitch import stitch
 from lato2.edit.transform import naive, transform_part
 from lato2.mesh.normalize import normalize
 from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.intersect import self_intersecting_faces
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -108,22 +110,30 @@ def main() -> None:
     ap.add_argument("--max-vertices", type=int, default=1100)
     ap.add_argument("--radius", type=float, default=None, help="junction radius / median edge")
     ap.add_argument("--rings", type=int, default=None, help="junction growth in edge rings")
-    ap.add_argument("--no-close", action="store_true", help="edit.close_holes off")
+    ap.add_argument("--no-close", action="store_true", help="edit.close.close_holes off")
     ap.add_argument("--align", default="none", help="stitch's --align (none: as cut)")
     ap.add_argument(
         "--edit", action="append", default=[], metavar="KEY=VALUE",
-        help="override an edit param (repeatable), e.g. --edit hold_together=off",
+        help="override an edit param (repeatable; dotted below edit), e.g. --edit "
+        "hold_together=off or --edit close.regrow_rounds=0",
     )  # fmt: skip
     ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--gallery", type=Path, default=None, help="PNG of the stitches")
     args = ap.parse_args()
     params = load_params(args.params)
-    update = dict(kv.split("=", 1) for kv in args.edit)
+    update: dict = {}
+    for kv in args.edit:
+        key, value = kv.split("=", 1)
+        *outer, last = key.split(".")
+        at = update
+        for k in outer:
+            at = at.setdefault(k, {})
+        at[last] = value
     if args.no_close:
-        update["close_holes"] = "false"
+        update.setdefault("close", {})["close_holes"] = "false"
     if update:  # validated like params.yaml: a bad key or value fails here
-        edit = type(params.edit).model_validate({**params.edit.model_dump(), **update})
+        edit = type(params.edit).model_validate(deep_merge(params.edit.model_dump(), update))
         params = params.model_copy(update={"edit": edit})
     models = Models.load(args.tflow, args.tvae)
     meshes = dev_meshes(args.meshes, args.max_vertices)

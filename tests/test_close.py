@@ -1,4 +1,5 @@
-"""Hole closing after an edit (`lato2.topology.close`)."""
+"""Hole closing after the T-Flow, for editing and generation alike (`lato2.topology.close`,
+`fill`, `repair`, `fans`)."""
 
 from __future__ import annotations
 
@@ -7,7 +8,14 @@ from collections import Counter
 import numpy as np
 import pytest
 
+from lato2.config.close import CloseConfig
 from lato2.topology.close import boundary_loops, close_holes, fill_loop
+
+
+def _rules(**update: object) -> CloseConfig:
+    """The closing rules of these tests: no regrow unless asked (no parts, so `bridge` and
+    `refill_plain` do nothing)."""
+    return CloseConfig(**{"regrow_rounds": 0, **update})
 
 
 def _tube(rings: int, n: int = 12, skip: tuple[int, ...] = ()) -> tuple[np.ndarray, list]:
@@ -127,7 +135,7 @@ def _frame_with_hole(pierce_at: float) -> tuple[np.ndarray, list, np.ndarray]:
 
 
 def test_a_fill_that_would_cut_through_a_face_is_refused() -> None:
-    from lato2.edit.merge import clean_fills
+    from lato2.topology.fill import clean_fills
 
     v, faces, region = _frame_with_hole(1.5)  # the spike goes through the hole
     loops = close_holes(v, faces, region)
@@ -202,9 +210,10 @@ def _slot_with_spike(spike_x: float) -> tuple[np.ndarray, list, np.ndarray]:
 
 
 def test_triangle_unit_keeps_the_part_of_a_fill_that_cuts_nothing() -> None:
-    from lato2.edit.merge import clean_fills
-    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.edit.quality import boundary_edges
     from lato2.mesh.polymesh import PolyMesh
+    from lato2.topology.fill import clean_fills
+    from lato2.topology.intersect import self_intersecting_faces
 
     v, faces, region = _slot_with_spike(1.2)  # the spike pierces the slot's left end
     loops = close_holes(v, faces, region)
@@ -222,7 +231,7 @@ def test_triangle_unit_keeps_the_part_of_a_fill_that_cuts_nothing() -> None:
 
 
 def test_prune_fills_drops_a_triangle_that_would_add_boundary() -> None:
-    from lato2.edit.merge import clean_fills, prune_fills
+    from lato2.topology.fill import clean_fills, prune_fills
 
     v, faces, _ = _slot_with_spike(20.0)
     air = np.array([[0.0, 0.0, 5.0], [1.0, 0.0, 5.0], [0.0, 1.0, 5.0]])
@@ -235,19 +244,19 @@ def test_prune_fills_drops_a_triangle_that_would_add_boundary() -> None:
 
 
 def test_repair_drops_crossing_new_faces_but_never_kept_ones() -> None:
-    from lato2.edit.merge import repair
+    from lato2.topology.repair import repair
 
     v, faces, region = _slot_with_spike(4.5)  # the spike pierces the quad at x 4-5, y 1-2
     grid, spike = faces[:-1], faces[-1]
     # the spike generated: it is dropped; the slot (away from it) is filled whole
-    new, fill = repair(v, grid, [spike], region, None, 256)
+    new, fill = repair(v, grid, [spike], region, None, _rules())
     assert new == [] and len(fill) == 6
-    new, fill = repair(v, grid, [spike], region, None, 256, drop_self_intersecting=False)
+    new, fill = repair(v, grid, [spike], region, None, _rules(drop_self_intersecting=False))
     assert len(new) == 1 and len(fill) == 6
     # the spike kept and the quad it cuts generated: the quad goes, the spike stays
     quad = next(k for k, f in enumerate(grid) if sorted(f.tolist()) == [10, 11, 16, 17])
     kept = [f for k, f in enumerate(grid) if k != quad] + [spike]
-    new, _ = repair(v, kept, [grid[quad]], region, None, 256)
+    new, _ = repair(v, kept, [grid[quad]], region, None, _rules())
     assert new == []
 
 
@@ -263,22 +272,23 @@ def _slot_with_flap() -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
 
 
 def test_regrow_drops_the_flap_that_blocks_a_fill_and_closes_the_hole() -> None:
-    from lato2.edit.merge import repair
-    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.edit.quality import boundary_edges
     from lato2.mesh.polymesh import PolyMesh
+    from lato2.topology.intersect import self_intersecting_faces
+    from lato2.topology.repair import repair
 
     v, grid, flap, region = _slot_with_flap()
     assert self_intersecting_faces(PolyMesh.from_polygons(v, [*grid, flap])) == 0
     rim = len(boundary_edges(PolyMesh.from_polygons(v, grid)))  # outer rim + the slot
-    new, fill = repair(v, grid, [flap], region, None, 256)  # no regrow: the slot stays open
+    new, fill = repair(v, grid, [flap], region, None, _rules())  # no regrow: the slot stays open
     assert len(new) == 1 and 0 < len(fill) < 6
-    new, fill = repair(v, grid, [flap], region, None, 256, regrow=1)
+    new, fill = repair(v, grid, [flap], region, None, _rules(regrow_rounds=1))
     assert new == [] and len(fill) == 6  # the flap went, the slot is closed whole
     closed = PolyMesh.from_polygons(v, [*grid, *fill])
     assert self_intersecting_faces(closed) == 0
     assert len(boundary_edges(closed)) == rim - 8  # only the grid's outer rim is left
     # a kept flap is never dropped: the fill makes do around it
-    new, fill = repair(v, [*grid, flap], [], region, None, 256, regrow=2)
+    new, fill = repair(v, [*grid, flap], [], region, None, _rules(regrow_rounds=2))
     assert new == [] and len(fill) < 6
 
 
@@ -321,16 +331,18 @@ def _saddle_hole(h: float = 0.4) -> tuple[np.ndarray, list, np.ndarray]:
 
 
 def test_centre_fans_close_a_hole_that_no_diagonal_can() -> None:
-    from lato2.edit.merge import centre_fans, repair
-    from lato2.edit.quality import boundary_edges, self_intersecting_faces
+    from lato2.edit.quality import boundary_edges
     from lato2.mesh.polymesh import PolyMesh
     from lato2.topology.close import edge_keys
+    from lato2.topology.fans import centre_fans
+    from lato2.topology.intersect import self_intersecting_faces
+    from lato2.topology.repair import repair
 
     v, faces, region = _saddle_hole()
     assert self_intersecting_faces(PolyMesh.from_polygons(v, faces)) == 0
     hole = next(lp for lp in boundary_loops(faces) if set(lp.tolist()) == {0, 1, 2, 3})
     assert fill_loop(v, hole, None, edge_keys(faces, len(v))) == []  # both diagonals taken
-    new, fill = repair(v, faces, [], region, None, 256, regrow=2)
+    new, fill = repair(v, faces, [], region, None, _rules(regrow_rounds=2))
     assert fill == []  # the closing leaves it open
     extra, fans = centre_fans(v, faces, region, 256)
     assert extra.shape == (1, 3) and np.allclose(extra[0], v[:4].mean(0))
@@ -349,7 +361,7 @@ def test_centre_fans_close_a_hole_that_no_diagonal_can() -> None:
 
 
 def test_centre_fans_refuse_a_fan_that_cuts_a_face() -> None:
-    from lato2.edit.merge import centre_fans
+    from lato2.topology.fans import centre_fans
 
     v, faces, region = _saddle_hole()
     # a spike standing through the hole's centre, from below to above
@@ -366,11 +378,13 @@ def test_close_surface_fans_the_holes_that_its_closing_leaves() -> None:
 
     v, faces, _ = _saddle_hole()
     mesh = PolyMesh.from_polygons(v, faces)
-    cfg = GenerateConfig(max_hole_edges=4)  # the hole; the 8-edge outer rim stays open
+    close = GenerateConfig().close.model_copy(update={"max_hole_edges": 4})
+    cfg = GenerateConfig(close=close)  # the hole; the 8-edge outer rim stays open
     closed = close_surface(mesh, cfg)
     assert closed.num_vertices == mesh.num_vertices + 1
     assert {len(lp) for lp in boundary_loops(closed.polygons())} == {8}
     assert np.array_equal(closed.vertices[: len(v)], v)  # the given vertices stay as they are
-    off = close_surface(mesh, cfg.model_copy(update={"centre_fill": False}))
+    no_fans = GenerateConfig(close=close.model_copy(update={"centre_fill": False}))
+    off = close_surface(mesh, no_fans)
     assert off.num_vertices == mesh.num_vertices
     assert sorted(len(lp) for lp in boundary_loops(off.polygons())) == [4, 8]

@@ -139,7 +139,7 @@ def test_paper_profile_flows_fit_its_vaes() -> None:
     assert p.tflow.parametrisation == "velocity" and p.tflow.face_weak_prob is None
     assert p.tflow.parametrisation != "sketch" or p.tvae.offset_sketch
     g = p.generate
-    assert (g.count_control, g.vertex_oversample, g.snap, g.close_holes) == (
+    assert (g.count_control, g.vertex_oversample, g.snap, g.close.close_holes) == (
         "flow",
         1,
         False,

@@ -256,7 +256,8 @@ def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: Models) -> No
     assert polys[: len(faces)] == [tuple(f.tolist()) for f in faces]  # kept verbatim
     fans = [p for p, f in zip(polys, out.filled, strict=True) if f and len(v) in p]
     assert len(fans) == 4
-    off = params.model_copy(update={"edit": params.edit.model_copy(update={"centre_fill": False})})
+    no_fans = params.edit.close.model_copy(update={"centre_fill": False})
+    off = params.model_copy(update={"edit": params.edit.model_copy(update={"close": no_fans})})
     assert regenerate(v, faces, region, models, off).mesh.num_vertices == len(v)
 
 

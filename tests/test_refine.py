@@ -113,6 +113,11 @@ def test_spread_opens_a_clump_and_keeps_the_vertices_on_the_surface() -> None:
     assert np.array_equal(spread(crowd, pts, None, 0), crowd)  # 0 rounds: off
 
 
+def _closing(**rules: object) -> GenerateConfig:
+    """Generation's defaults with these `generate.close` rules."""
+    return GenerateConfig(close=GenerateConfig().close.model_copy(update=rules))
+
+
 def _open_cube() -> PolyMesh:
     v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) - 0.5
     quads = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4]]
@@ -128,12 +133,12 @@ def test_close_surface_fills_a_short_hole_and_keeps_the_rest() -> None:
     old = {tuple(p) for p in cube.polygons()}
     assert old <= {tuple(p) for p in closed.polygons()}
     assert closed.num_faces == cube.num_faces + 1  # the missing quad, as a quad
-    assert close_surface(cube, GenerateConfig(close_holes=False)) is cube
-    assert close_surface(cube, GenerateConfig(max_hole_edges=3)) is cube  # loop of 4: left open
+    assert close_surface(cube, _closing(close_holes=False)) is cube
+    assert close_surface(cube, _closing(max_hole_edges=3)) is cube  # loop of 4: left open
 
 
 def test_close_surface_drops_generated_faces_that_cut_the_surface() -> None:
-    from lato2.edit.quality import self_intersecting_faces
+    from lato2.topology.intersect import self_intersecting_faces
 
     cube = _open_cube()
     spike = np.array([[0.0, 0.0, -0.9], [0.1, 0.0, 0.1], [0.0, 0.1, 0.1]])  # through z = -0.5
@@ -147,7 +152,7 @@ def test_close_surface_drops_generated_faces_that_cut_the_surface() -> None:
     assert boundary_edge_share(closed) == 0.0
     # with the flag off it stays (regrowing would drop it too: the fill of its own rim
     # cuts the quad)
-    off = GenerateConfig(drop_self_intersecting=False, regrow_rounds=0)
+    off = _closing(drop_self_intersecting=False, regrow_rounds=0)
     assert any(p.max() >= 8 for p in close_surface(pierced, off).polygons())
 
 
@@ -188,7 +193,7 @@ def test_normal_agreement_scores_a_flap_low_with_or_without_normals() -> None:
 def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     mesh, pts, nrm = _plate_with_flap()
     # the plate's rim (16 edges) stays open
-    cfg = GenerateConfig(max_hole_edges=8, min_normal_agreement=0.65)
+    cfg = _closing(max_hole_edges=8).model_copy(update={"min_normal_agreement": 0.65})
     out = close_surface(mesh, cfg, pts, nrm)
     assert out.num_faces == 16 and not any(p.max() >= 25 for p in out.polygons())
     assert close_surface(mesh, cfg, pts, None).num_faces == 16  # bare XYZ points work too
@@ -197,7 +202,7 @@ def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     assert close_surface(mesh, off, pts, nrm).num_faces == 17
     assert close_surface(mesh, cfg).num_faces == 17
     # the default threshold drops the flap too (its mean |cos| is far below 0.4)
-    assert close_surface(mesh, GenerateConfig(max_hole_edges=8), pts, nrm).num_faces == 16
+    assert close_surface(mesh, _closing(max_hole_edges=8), pts, nrm).num_faces == 16
     # normals that no face agrees with (here: along the plate) drop nothing, not everything
     sideways = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
     assert normal_agreement(mesh, pts, sideways).max() < 0.65
@@ -228,7 +233,7 @@ def _ridge() -> tuple[PolyMesh, np.ndarray, np.ndarray]:
 
 
 def test_normal_flips_turn_a_pair_toward_the_condition_and_keep_the_rest() -> None:
-    from lato2.generate.flips import normal_flips
+    from lato2.topology.flips import normal_flips
 
     across, pts, nrm = _ridge()
     out = normal_flips(across, pts, nrm)

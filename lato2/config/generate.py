@@ -7,6 +7,7 @@ from typing import Literal
 from pydantic import Field, model_validator
 
 from lato2.config.base import Section
+from lato2.config.close import CloseConfig
 
 
 class GenerateConfig(Section):
@@ -27,8 +28,7 @@ class GenerateConfig(Section):
     # geometric refinement (lato2/generate/refine.py): with count control at decoding the
     # V-VAE keeps vertex_oversample x N voxels and farthest-point sampling keeps N (1 = the
     # paper: the N most probable); snap moves each vertex onto the plane of its
-    # snap_neighbours nearest condition points; close_holes fills boundary loops of at most
-    # max_hole_edges edges (a fill is kept only if it adds no self-intersecting face)
+    # snap_neighbours nearest condition points
     vertex_oversample: int = Field(4, ge=1, le=64)
     snap: bool = True
     snap_neighbours: int = Field(8, ge=3, le=64)
@@ -38,23 +38,17 @@ class GenerateConfig(Section):
     spread_iterations: int = Field(3, ge=0, le=32)
     spread_step: float = Field(0.5, gt=0.0, le=1.0)
     spread_neighbours: int = Field(6, ge=1, le=32)
-    close_holes: bool = True
-    max_hole_edges: int = Field(256, ge=3)
-    fill_unit: Literal["loop", "triangle"] = "triangle"  # as edit.fill_unit
-    drop_self_intersecting: bool = True  # as edit.drop_self_intersecting, for every face
+    # after the T-Flow's faces, the hole closing (lato2.config.close, the rules editing
+    # shares: close.close_holes off skips the two steps below as well); generation has no
+    # parts, so its refill_plain stays false, as it always was
+    close: CloseConfig = CloseConfig(refill_plain=False)
     # before the closing, drop the faces whose normal agrees with those of their
     # snap_neighbours nearest condition points by less than this mean |cos| (0 = off). The
     # higher, the more vertices lose every face, which the count error pays for (what each
     # value costs: docs/experiments.md, "The dev set, all 37")
     min_normal_agreement: float = Field(0.4, ge=0.0, le=1.0)
-    # after it, rounds of: drop the faces that block an open hole's fill, close again
-    # (lato2.edit.merge.repair; 0 = off)
-    regrow_rounds: int = Field(3, ge=0, le=16)
-    # then close each hole still open with a fan from a new vertex at its centroid, when it
-    # cuts nothing (lato2.edit.merge.centre_fans; adds a vertex per closed hole)
-    centre_fill: bool = True
-    # then passes of edge flips that turn triangle pairs toward the condition's normals
-    # (lato2.generate.flips; 0 = off)
+    # after the closing, passes of edge flips that turn triangle pairs toward the
+    # condition's normals (lato2.topology.flips; 0 = off)
     normal_flip_passes: int = Field(4, ge=0, le=32)
 
     @model_validator(mode="after")

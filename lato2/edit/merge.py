@@ -4,15 +4,16 @@ The kept faces are copied verbatim; the T-Flow samples the junction vertices' la
 every other vertex's latent held at that of its kept connectivity; the decoded edges that
 touch the junction, together with the kept edges, go through `recover_faces`, and of its
 polygons only those with a junction corner that leave every edge in at most two faces
-(counting the kept ones first) are added, marked new. With ``edit.close_holes`` the
-junction is then repaired (`repair`, which generation shares): the new faces that cut any
-other face are dropped, and the loops that are still open around the junction are closed
-(`lato2.topology.close`); those faces are marked ``filled`` as well as new: the T-Flow's
-faces alone are too sparse at CPU scale to close a seam. A fill triangle is taken only when
-it cuts nothing (pymeshlab's test, `quality.self_intersecting_mask`): a minimum-area fill of
-a long twisted loop can cut through the surface, and a hole is the lesser defect. With
-``edit.centre_fill``, a hole that is still open gets a fan from a new vertex at its
-centroid (`centre_fans`), the only vertices an edit adds (numbered after the inputs').
+(counting the kept ones first) are added, marked new. With ``edit.close.close_holes`` the
+junction is then repaired (`lato2.topology.repair`, which generation shares, as
+``edit.close`` says): the new faces that cut any other face are dropped, and the loops that
+are still open around the junction are closed; those faces are marked ``filled`` as well as
+new: the T-Flow's faces alone are too sparse at CPU scale to close a seam. With
+``edit.close.centre_fill``, a hole that is still open gets a fan from a new vertex at its
+centroid (`lato2.topology.fans`), the only vertices an edit adds (numbered after the
+inputs'). What stays here is what only editing needs: the junction's candidate faces
+(`add_faces`), islands (`attached`), reattached input faces (`reattach`) and the second
+closing they call for (`reclose`).
 """
 
 from __future__ import annotations
@@ -23,22 +24,19 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
-from lato2.config.edit import EditConfig
-from lato2.edit.quality import (
-    face_components,
-    self_intersecting_faces,
-    self_intersecting_mask,
-    vertex_components,
-)
+from lato2.config.close import CloseConfig
+from lato2.edit.quality import face_components, vertex_components
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
-from lato2.metrics.sampling import triangle_frames
 from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.topology.close import boundary_loops, close_holes, polygon_edge_keys
+from lato2.topology.close import polygon_edge_keys
 from lato2.topology.faces import recover_faces
+from lato2.topology.fans import centre_fans
+from lato2.topology.intersect import self_intersecting_mask
+from lato2.topology.repair import repair
 from lato2.tvae.model import TVAE
 
 
@@ -87,204 +85,6 @@ def add_faces(
         seen.add(tuple(sorted(p.tolist())))
         out.append(p)
     return out
-
-
-FILL_UNITS = ("loop", "triangle")
-
-
-def clean_fills(
-    vertices: np.ndarray,
-    polygons: list[np.ndarray],
-    loops: list[list[np.ndarray]],
-    unit: str = "loop",
-) -> list[np.ndarray]:
-    """The loops' fill faces that leave the self-intersecting face count as it was.
-
-    ``unit="loop"`` takes or refuses each loop's fill whole (largest loop first): a hole
-    stays a hole or is closed. ``unit="triangle"`` keeps every triangle that cuts nothing
-    (`prune_fills`): a long seam or gap whose minimum-area fill cuts the surface in one
-    place still gets the rest of its band, which is what lowers the boundary edges of
-    stitched seams and generated surfaces."""
-    if unit not in FILL_UNITS:
-        raise ValueError(f"fill unit must be one of {', '.join(FILL_UNITS)}, got {unit!r}")
-    if not loops:
-        return []
-    if unit == "triangle":
-        return prune_fills(vertices, polygons, [t for tris in loops for t in tris])
-    # One pymeshlab pass with every fill in place first finds the fills that cut nothing:
-    # those pass the one-at-a-time test whatever else is accepted, and no other fill's test
-    # depends on them, so only the rest are tried one at a time.
-    order = sorted(loops, key=len, reverse=True)
-    every = PolyMesh.from_polygons(vertices, [*polygons, *(t for tris in order for t in tris)])
-    hit = self_intersecting_mask(every)[len(polygons) :]
-    ends = np.cumsum([len(tris) for tris in order])
-    doubtful = [bool(hit[e - len(tris) : e].any()) for tris, e in zip(order, ends, strict=True)]
-    base = (
-        self_intersecting_faces(PolyMesh.from_polygons(vertices, polygons)) if any(doubtful) else 0
-    )
-    out: list[np.ndarray] = []
-    for tris, doubt in zip(order, doubtful, strict=True):
-        if doubt:
-            mesh = PolyMesh.from_polygons(vertices, [*polygons, *out, *tris])
-            if self_intersecting_faces(mesh) > base:
-                continue
-        out += tris
-    return out
-
-
-def prune_fills(
-    vertices: np.ndarray, polygons: list[np.ndarray], fills: list[np.ndarray]
-) -> list[np.ndarray]:
-    """Of the fill faces ``fills``, those left when the ones that pymeshlab finds
-    self-intersecting with everything in place are dropped, and then, repeatedly, every one
-    that puts an edge in a third face or has free edges on at least half its sides (it would
-    add as many boundary edges as it closes). Dropping only removes intersections, so one
-    pymeshlab pass settles them all: the end has no fill face that cuts anything, and the
-    original faces are hit as before. The rest is edge counting (a cascade can take many
-    rounds: a fan whose first triangle goes frees the next)."""
-    if not fills:
-        return []
-    n, k = len(vertices), len(polygons)
-    mesh = PolyMesh.from_polygons(vertices, [*polygons, *fills])
-    hit = self_intersecting_mask(mesh)[k:]
-    fills = [t for t, b in zip(fills, hit, strict=True) if not b]
-    base_keys, base_counts = np.unique(polygon_edge_keys(polygons, n), return_counts=True)
-    while fills:
-        fm = PolyMesh.from_polygons(vertices, fills)
-        key = polygon_edge_keys(fills, n)  # in the order of fm's half-edges
-        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
-        at = np.clip(np.searchsorted(base_keys, key), 0, max(len(base_keys) - 1, 0))
-        old = np.where(base_keys[at] == key, base_counts[at], 0) if len(base_keys) else 0
-        use, off = counts[inv] + old, fm.face_offsets[:-1]
-        free = np.add.reduceat((use == 1).astype(np.int64), off)
-        bad = (np.maximum.reduceat(use, off) > 2) | (2 * free >= fm.face_size)
-        if not bad.any():
-            return fills
-        fills = [t for t, b in zip(fills, bad, strict=True) if not b]
-    return []
-
-
-def repair(
-    vertices: np.ndarray,
-    kept: list[np.ndarray],
-    new: list[np.ndarray],
-    region: np.ndarray,
-    parts: np.ndarray | None,
-    max_hole_edges: int,
-    fill_unit: str = "triangle",
-    drop_self_intersecting: bool = True,
-    bridge: bool = False,
-    quads: bool = True,
-    regrow: int = 0,
-    refill_plain: bool = False,
-) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
-    (never touched) and ``new`` ones (generated): first, with ``drop_self_intersecting``,
-    the new faces that cut any face are dropped (two generated faces that cross are both
-    wrong at least in part, and their place is a hole like any other); then the boundary
-    loops that touch ``region`` are closed (`close_holes`, across ``parts``, bridged with
-    ``bridge``, 4-edge holes among quads as quads with ``quads``) and cleaned
-    (`clean_fills`). Editing and generation both end with it.
-
-    ``regrow`` rounds then reopen the holes that are still open: a hole stays open when
-    every fill of it cuts a face next to it (a fold or flap of generated faces lies over
-    it), so the new and fill faces on its rim that its fill would cut are dropped and the
-    larger hole is closed again. Only those faces go, not the whole rim: dropping every face
-    around a hole (an earlier version) let the fills cut across the shape.
-
-    With ``parts`` and ``refill_plain``, each closing ends with a second, plain fill (no
-    preference across parts, no quads) of the loops that are still open: the preferred
-    band or quad of a loop can cut a face where its plain triangulation cuts nothing.
-    Most of the stitched dev seams' last open loops were such (docs/experiments.md, "The
-    stitching rules, one at a time")."""
-    if drop_self_intersecting and new:
-        hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
-        new = [p for p, h in zip(new, hit, strict=True) if not h]
-
-    def close(faces: list[np.ndarray]) -> list[np.ndarray]:
-        loops = close_holes(vertices, faces, region, parts, max_hole_edges, bridge, quads)
-        out = clean_fills(vertices, faces, loops, fill_unit)
-        if parts is not None and refill_plain:  # what the fills across parts left open
-            every = [*faces, *out]
-            loops = close_holes(vertices, every, region, None, max_hole_edges, False, False)
-            out += clean_fills(vertices, every, loops, fill_unit)
-        return out
-
-    def blocking(faces: list[np.ndarray]) -> np.ndarray:
-        """``[len(faces)]``: the ``faces`` (never ``kept``) with a corner on an open loop that
-        the loop's fill, put in place, makes self-intersecting (pymeshlab's test)."""
-        every = [*kept, *faces]
-        out = np.zeros(len(faces), bool)
-        loops = [lp for lp in boundary_loops(every) if len(lp) <= max_hole_edges]
-        loops = [lp for lp in loops if region[lp].any()]
-        if not loops:
-            return out
-        fills = close_holes(vertices, every, region, parts, max_hole_edges, False, quads)
-        tris = [t for f in fills for t in f]
-        if not tris:
-            return out
-        hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*every, *tris]))
-        rim = np.zeros(len(vertices), bool)
-        rim[np.concatenate(loops)] = True
-        on_rim = np.array([bool(rim[p].any()) for p in faces], bool)
-        return hit[len(kept) : len(every)] & on_rim
-
-    fill = close([*kept, *new])
-    for _ in range(regrow):
-        drop = blocking([*new, *fill])
-        if not drop.any():
-            break
-        m = len(new)
-        new = [p for p, d in zip(new, drop[:m], strict=True) if not d]
-        fill = [p for p, d in zip(fill, drop[m:], strict=True) if not d]
-        fill += close([*kept, *new, *fill])
-    return new, fill
-
-
-def centre_fans(
-    vertices: np.ndarray,
-    faces: list[np.ndarray],
-    region: np.ndarray,
-    max_hole_edges: int,
-) -> tuple[np.ndarray, list[np.ndarray]]:
-    """New vertices ``[M,3]`` and the triangles that close the holes still open after
-    `repair`, one fan from a new vertex at each hole's centroid (a Steiner point).
-
-    Why: a hole whose every triangulation needs a diagonal that is already an edge of the
-    mesh (it would put that edge in a third face) cannot be closed from its own corners;
-    on stitched dev seams many of the loops left open are such (docs/experiments.md,
-    "Centre fans"). A fan from a new vertex adds only new edges. Loops of
-    4 to ``max_hole_edges`` edges that touch ``region`` are tried (a 3-loop's fan is its own
-    triangle, split); a fan is taken whole, and only when none of
-    its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts
-    another fan is refused with it) or is degenerate. Fans are wound against their loop, as
-    every fill is. The new vertices are numbered from ``len(vertices)`` in loop order."""
-    v = np.asarray(vertices, np.float64)
-    n = len(v)
-    loops = [  # simple loops (`boundary_loops`): a fan never repeats an edge
-        lp for lp in boundary_loops(faces) if 4 <= len(lp) <= max_hole_edges and region[lp].any()
-    ]
-    if not loops:
-        return np.zeros((0, 3)), []
-    centres = np.array([v[lp].mean(0) for lp in loops])
-    fans = [
-        np.stack([np.roll(lp, -1), lp, np.full(len(lp), n + k)], 1) for k, lp in enumerate(loops)
-    ]
-    x = np.r_[v, centres]
-    tris = np.concatenate(fans)
-    area, _ = triangle_frames(x, tris)
-    scale = max(float(np.ptp(v, axis=0).max()), 1e-12)
-    hit = self_intersecting_mask(PolyMesh.from_polygons(x, [*faces, *tris]))[len(faces) :]
-    bad = hit | (area <= 1e-12 * scale * scale)
-    ends = np.cumsum([len(f) for f in fans])
-    ok = [not bad[e - len(f) : e].any() for f, e in zip(fans, ends, strict=True)]
-    keep = np.flatnonzero(ok)
-    out = [t for k in keep for t in fans[k]]
-    # renumber the kept fans' centres densely after the input vertices
-    remap = np.full(n + len(loops), -1)
-    remap[:n] = np.arange(n)
-    remap[n + keep] = n + np.arange(len(keep))
-    return centres[keep], [remap[t] for t in out]
 
 
 def attached(n: int, kept: list[np.ndarray], new: list[np.ndarray]) -> np.ndarray:
@@ -347,16 +147,15 @@ def reclose(
     fill: list[np.ndarray],
     region: np.ndarray,
     parts: np.ndarray | None,
-    cfg: EditConfig,
+    cfg: CloseConfig,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """`repair` once more over faces that already went through it (``new`` and ``fill``
     may lose faces to the regrow, never to the self-intersection drop), the fills told
-    apart from the T-Flow's faces as before."""
+    apart from the T-Flow's faces as before. Only editing closes twice: its islands and
+    reattached input faces leave open loops of their own."""
     was_fill = {tuple(p.tolist()) for p in fill}
-    faces, more = repair(
-        vertices, kept, [*new, *fill], region, parts, cfg.max_hole_edges, cfg.fill_unit,
-        False, cfg.bridge, regrow=cfg.regrow_rounds, refill_plain=cfg.refill_plain,
-    )  # fmt: skip
+    again = cfg.model_copy(update={"drop_self_intersecting": False})
+    faces, more = repair(vertices, kept, [*new, *fill], region, parts, again)
     new = [p for p in faces if tuple(p.tolist()) not in was_fill]
     return new, [p for p in faces if tuple(p.tolist()) in was_fill] + more
 
@@ -396,13 +195,9 @@ def regenerate(
     cand = recover_faces(x, edges, probs[first], topo.max_face_sides, topo)
     new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
     fill: list[np.ndarray] = []
-    cfg = params.edit
-    if cfg.close_holes:
-        new, fill = repair(
-            v, kept, new, junction, parts, cfg.max_hole_edges, cfg.fill_unit,
-            cfg.drop_self_intersecting, cfg.bridge, regrow=cfg.regrow_rounds,
-            refill_plain=cfg.refill_plain,
-        )  # fmt: skip
+    cfg, close = params.edit, params.edit.close
+    if close.close_holes:
+        new, fill = repair(v, kept, new, junction, parts, close)
     changed = False
     if cfg.drop_islands:
         ok, m = attached(n, kept, [*new, *fill]), len(new)
@@ -412,10 +207,10 @@ def regenerate(
     if spare and cfg.reattach != "off":
         back = reattach(v, [*kept, *new, *fill], spare, cfg.reattach == "join")
         kept, changed = [*kept, *back], changed or bool(back)
-    if changed and cfg.close_holes:  # both open loops of their own: close those too
-        new, fill = reclose(v, kept, new, fill, junction, parts, cfg)
-    if cfg.close_holes and cfg.centre_fill:
-        extra, fans = centre_fans(v, [*kept, *new, *fill], junction, cfg.max_hole_edges)
+    if changed and close.close_holes:  # both open loops of their own: close those too
+        new, fill = reclose(v, kept, new, fill, junction, parts, close)
+    if close.close_holes and close.centre_fill:
+        extra, fans = centre_fans(v, [*kept, *new, *fill], junction, close.max_hole_edges)
         v, fill = np.r_[v, extra], [*fill, *fans]
         junction = np.r_[junction, np.ones(len(extra), bool)]
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])

@@ -1,5 +1,5 @@
-"""What the issue reports of an edit: stretched and self-intersecting faces, seam boundary
-edges and components. Polygons count once, whichever of their fan triangles is hit."""
+"""What the issue reports of an edit: stretched faces, seam boundary edges and components
+(the self-intersecting faces: `lato2.topology.intersect`, which the closing uses too)."""
 
 from __future__ import annotations
 
@@ -22,28 +22,6 @@ def face_max_edge(mesh: PolyMesh) -> np.ndarray:
 def stretched_faces(mesh: PolyMesh, unit: float, factor: float = STRETCH) -> int:
     """Polygons whose longest edge is above ``factor`` x ``unit`` (the input's median edge)."""
     return int((face_max_edge(mesh) > factor * unit).sum())
-
-
-def self_intersecting_faces(mesh: PolyMesh) -> int:
-    """Polygons with a fan triangle that pymeshlab's
-    ``compute_selection_by_self_intersections_per_face`` selects."""
-    return int(self_intersecting_mask(mesh).sum())
-
-
-def self_intersecting_mask(mesh: PolyMesh) -> np.ndarray:
-    """``[F]`` bool, per polygon in order: the polygons `self_intersecting_faces` counts."""
-    import pymeshlab
-
-    tris, poly = mesh.triangulate()
-    out = np.zeros(mesh.num_faces, bool)
-    if not len(tris):
-        return out
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=mesh.vertices, face_matrix=tris.astype(np.int32)))
-    ms.compute_selection_by_self_intersections_per_face()
-    hit = np.asarray(ms.current_mesh().face_selection_array(), bool)
-    out[poly[hit]] = True
-    return out
 
 
 def boundary_edges(mesh: PolyMesh) -> np.ndarray:

@@ -16,7 +16,7 @@ import numpy as np
 from lato2.config import Params
 from lato2.edit.io import save_marked
 from lato2.edit.merge import Edit, Models
-from lato2.edit.quality import boundary_edges, self_intersecting_faces, stretched_faces
+from lato2.edit.quality import boundary_edges, stretched_faces
 from lato2.edit.region import median_edge_length, transition_faces
 from lato2.edit.selection import (
     SelectionError,
@@ -30,6 +30,7 @@ from lato2.edit.transform import naive, transform_part
 from lato2.mesh.io import MeshFormatError, load_mesh
 from lato2.mesh.points import MESH_FORMATS
 from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.intersect import self_intersecting_faces
 
 
 def check_output(out: str | Path) -> Path:

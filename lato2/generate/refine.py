@@ -17,17 +17,17 @@ param:
 - ``spread_iterations``: vertices closer to a neighbour than the local spacing push apart
   along the surface and are snapped again (`spread`), so that clumps open up before the
   T-Flow connects them.
-- ``close_holes``: the faces that lean away from the condition's surface are dropped
+- ``close.close_holes``: the faces that lean away from the condition's surface are dropped
   (``min_normal_agreement``: the mean |cos| between a face's normal and those of the
   condition points nearest it; a low threshold, 0.4, since the vertices of a dropped face
   can end on no face),
-  then the faces that cut another face (``drop_self_intersecting``); boundary loops of at
-  most ``max_hole_edges`` edges are closed with minimum-area triangles
-  (`lato2.topology.close`), each triangle kept only if it cuts nothing (``fill_unit``), and
-  ``regrow_rounds`` times the faces that block a hole's fill are dropped and the hole is
-  closed again (`lato2.edit.merge.repair`, the step that editing uses); ``centre_fill``
-  closes what is still open with a fan from a new centre vertex; then triangle pairs
-  are flipped toward the condition's normals (``normal_flip_passes``, `lato2.generate.flips`).
+  then the surface is closed as ``close`` says (`lato2.topology.repair`, the closing that
+  editing uses: the faces that cut another face dropped, boundary loops of at most
+  ``close.max_hole_edges`` edges closed with minimum-area triangles that cut nothing, and
+  ``close.regrow_rounds`` times the faces that block a hole's fill dropped and the hole
+  closed again); ``close.centre_fill`` closes what is still open with a fan from a new
+  centre vertex (`lato2.topology.fans`); then triangle pairs are flipped toward the
+  condition's normals (``normal_flip_passes``, `lato2.topology.flips`).
 
 `refine_vertices` and `close_surface` apply them as the params say; the monolithic and the
 part-wise pipeline both call them.
@@ -40,9 +40,10 @@ import torch
 from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
-from lato2.edit.merge import centre_fans, repair
-from lato2.generate.flips import agreement_at, normal_flips
 from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.fans import centre_fans
+from lato2.topology.flips import agreement_at, normal_flips
+from lato2.topology.repair import repair
 from lato2.vflow.condition import farthest_points
 
 
@@ -216,18 +217,19 @@ def close_surface(
     points: np.ndarray | None = None,
     normals: np.ndarray | None = None,
 ) -> PolyMesh:
-    """``mesh`` made into a surface (module docstring), when ``cfg.close_holes``: with the
-    condition ``points`` (and their ``normals``, estimated when None) the faces whose
+    """``mesh`` made into a surface (module docstring), when ``cfg.close.close_holes``: with
+    the condition ``points`` (and their ``normals``, estimated when None) the faces whose
     `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first (unless that
     is every face: a mesh that disagrees with the condition everywhere says more about the
     condition's normals than about the mesh, and no faces at all is the worse output); then the
-    faces that cut another face, then the holes are closed and, ``cfg.regrow_rounds``
-    times, reopened where a fold blocks their fill (`lato2.edit.merge.repair`); with
-    ``cfg.centre_fill`` the holes still open get a fan from a new centre vertex
-    (`lato2.edit.merge.centre_fans`; the only vertices added, after the others); last, with
-    the points, ``cfg.normal_flip_passes`` passes of `normal_flips`. The given vertices are
-    unchanged."""
-    if not cfg.close_holes or not mesh.num_faces:
+    faces that cut another face, then the holes are closed and, ``cfg.close.regrow_rounds``
+    times, reopened where a fold blocks their fill (`lato2.topology.repair`, over every
+    vertex and without parts); with ``cfg.close.centre_fill`` the holes still open get a fan
+    from a new centre vertex (`lato2.topology.fans.centre_fans`; the only vertices added,
+    after the others); last, with the points, ``cfg.normal_flip_passes`` passes of
+    `normal_flips`. The given vertices are unchanged."""
+    close = cfg.close
+    if not close.close_holes or not mesh.num_faces:
         return mesh
     v, polys = mesh.vertices, [np.asarray(p, np.int64) for p in mesh.polygons()]
     p = None if points is None else np.asarray(points, np.float64).reshape(-1, 3)
@@ -238,12 +240,9 @@ def close_surface(
         if (score >= cfg.min_normal_agreement).any():  # all off: the normals are suspect
             polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
     every = np.ones(len(v), bool)
-    new, fill = repair(
-        v, [], polys, every, None, cfg.max_hole_edges, cfg.fill_unit, cfg.drop_self_intersecting,
-        regrow=cfg.regrow_rounds,
-    )  # fmt: skip
-    if cfg.centre_fill:
-        extra, fans = centre_fans(v, [*new, *fill], every, cfg.max_hole_edges)
+    new, fill = repair(v, [], polys, every, None, close)
+    if close.centre_fill:
+        extra, fans = centre_fans(v, [*new, *fill], every, close.max_hole_edges)
         v, fill = np.r_[v, extra], [*fill, *fans]
     out = (
         mesh

@@ -1,4 +1,6 @@
-"""Face recovery: an edge set -> consistently wound polygon faces (``recover_faces``).
+"""Face recovery: an edge set -> consistently wound polygon faces (``recover_faces``); and
+the surface repair after it that generation and editing share (``repair``, ``fans``,
+``flips``, with ``close``, ``fill`` and ``intersect``).
 
 This package imports no model code; the T-VAE's pair decoding lives in `lato2.tvae`.
 """

@@ -1,11 +1,12 @@
-"""Closing the holes an edit leaves: boundary loops, bridged across parts, filled with
+"""Closing the holes the T-Flow leaves: boundary loops, bridged across parts, filled with
 minimum-area triangles.
 
-The T-Flow regenerates an edit's junction (`lato2.edit.merge`), but at CPU scale its faces
-cover too little of it (its face F1: docs/results.md), so a stitched seam or a transformed
-part's transition stays open. This is the classical repair that a user would otherwise run
-by hand afterwards; `lato2.edit` runs it only on loops that touch the edited vertices, and
-reports its faces apart from the T-Flow's.
+The T-Flow regenerates an edit's junction (`lato2.edit.merge`) and connects a generated
+vertex set, but at CPU scale its faces cover too little (its face F1: docs/results.md), so
+a stitched seam, a transformed part's transition or a generated surface stays open. This is
+the classical repair that a user would otherwise run by hand afterwards; `repair` (in this
+package) runs it: editing only on loops that touch the edited vertices, reporting its faces
+apart from the T-Flow's; generation on every loop.
 
 - `boundary_loops`: the simple loops of edges that one face only has, wound as most of
   their faces wind them.
@@ -210,7 +211,7 @@ def close_holes(
     ``bridge`` loops made of one part each are first bridged pairwise, the closest pair
     first, so that the two sides of a seam that nothing joins close into one band. Bridging
     also joins a small hole inside one part to one in the other, whose band then cuts the
-    surface, so `lato2.edit` leaves it off by default (`edit.bridge`). Loops longer than
+    surface, so `lato2.edit` leaves it off by default (`edit.close.bridge`). Loops longer than
     ``max_loop`` are left open (an outer boundary, not a hole)."""
     v = np.asarray(vertices, np.float64)
     region = np.asarray(region, bool)

@@ -12,6 +12,9 @@ normals, keeps both new normals on the side of the old pair's (no fold), and cre
 edge that exists already; the flips whose faces then cut another face (pymeshlab's test)
 are undone. Each pass flips a triangle at most once, best gain first. Quads and n-gons are
 left as they are.
+
+Generation's last closing step (`lato2.generate.refine.close_surface`); it is geometry of a
+mesh and a point cloud with normals, so it sits in the topology layer beside the closing.
 """
 
 from __future__ import annotations
@@ -19,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from lato2.edit.quality import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import edge_keys, polygon_edge_keys
+from lato2.topology.intersect import self_intersecting_mask
 
 
 def agreement_at(
