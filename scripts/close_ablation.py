@@ -37,8 +37,8 @@ from lato2.generate.evaluate import (
 from lato2.generate.pipeline import load_models
 from lato2.generate.refine import close_surface
 from lato2.generate.stage import chosen_meshes
+from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.intersect import self_intersecting_mask
 from lato2.topology.repair import repair
 from lato2.vflow.data import condition_pool
 from lato2.vflow.sample import sampler_of

@@ -35,9 +35,9 @@ from lato2.edit.selection import select_vertices
 from lato2.edit.stage import read_mesh, transform_report
 from lato2.edit.stitch import stitch
 from lato2.edit.transform import naive, transform_part
+from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.normalize import normalize
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.intersect import self_intersecting_faces
 
 ROOT = Path(__file__).resolve().parents[1]
 

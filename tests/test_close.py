@@ -211,9 +211,9 @@ def _slot_with_spike(spike_x: float) -> tuple[np.ndarray, list, np.ndarray]:
 
 def test_triangle_unit_keeps_the_part_of_a_fill_that_cuts_nothing() -> None:
     from lato2.edit.quality import boundary_edges
+    from lato2.mesh.intersect import self_intersecting_faces
     from lato2.mesh.polymesh import PolyMesh
     from lato2.topology.fill import clean_fills
-    from lato2.topology.intersect import self_intersecting_faces
 
     v, faces, region = _slot_with_spike(1.2)  # the spike pierces the slot's left end
     loops = close_holes(v, faces, region)
@@ -273,8 +273,8 @@ def _slot_with_flap() -> tuple[np.ndarray, list, np.ndarray, np.ndarray]:
 
 def test_regrow_drops_the_flap_that_blocks_a_fill_and_closes_the_hole() -> None:
     from lato2.edit.quality import boundary_edges
+    from lato2.mesh.intersect import self_intersecting_faces
     from lato2.mesh.polymesh import PolyMesh
-    from lato2.topology.intersect import self_intersecting_faces
     from lato2.topology.repair import repair
 
     v, grid, flap, region = _slot_with_flap()
@@ -332,10 +332,10 @@ def _saddle_hole(h: float = 0.4) -> tuple[np.ndarray, list, np.ndarray]:
 
 def test_centre_fans_close_a_hole_that_no_diagonal_can() -> None:
     from lato2.edit.quality import boundary_edges
+    from lato2.mesh.intersect import self_intersecting_faces
     from lato2.mesh.polymesh import PolyMesh
     from lato2.topology.close import edge_keys
     from lato2.topology.fans import centre_fans
-    from lato2.topology.intersect import self_intersecting_faces
     from lato2.topology.repair import repair
 
     v, faces, region = _saddle_hole()

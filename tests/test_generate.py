@@ -130,6 +130,13 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
         "generated",
         "cd_l1",
     }
+    # each mesh's quality report, aggregated: ours beside the truth and Poisson (issue 30)
+    assert set(g["quality"]) == {"ours", "truth", "poisson"}
+    q = g["quality"]["ours"]
+    assert q["non_manifold_edges"] == 0 and q["meshes_non_manifold"] == 0  # manifold by design
+    assert q["components"] >= 1 and q["surface_drift_p99"] is not None
+    # the truth is reported as it is: an input may be non-manifold (one tiny mesh is)
+    assert {"non_manifold_edges", "surface_drift_p99"} <= set(g["quality"]["truth"])
     assert (tmp_path / "g" / "gallery.png").read_bytes()[:4] == b"\x89PNG"
     assert len(list((tmp_path / "g" / "meshes").glob("*.obj"))) == 1
     # a mesh whose decoder gives < 3 vertices is recorded with the worst scores; the stage

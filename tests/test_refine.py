@@ -138,7 +138,7 @@ def test_close_surface_fills_a_short_hole_and_keeps_the_rest() -> None:
 
 
 def test_close_surface_drops_generated_faces_that_cut_the_surface() -> None:
-    from lato2.topology.intersect import self_intersecting_faces
+    from lato2.mesh.intersect import self_intersecting_faces
 
     cube = _open_cube()
     spike = np.array([[0.0, 0.0, -0.9], [0.1, 0.0, 0.1], [0.0, 0.1, 0.1]])  # through z = -0.5

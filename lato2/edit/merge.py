@@ -26,6 +26,7 @@ import numpy as np
 from lato2.config import Params
 from lato2.config.close import CloseConfig
 from lato2.edit.quality import face_components, vertex_components
+from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
@@ -35,7 +36,6 @@ from lato2.tflow.sample import LatentStats
 from lato2.topology.close import polygon_edge_keys
 from lato2.topology.faces import recover_faces
 from lato2.topology.fans import centre_fans
-from lato2.topology.intersect import self_intersecting_mask
 from lato2.topology.repair import repair
 from lato2.tvae.model import TVAE
 

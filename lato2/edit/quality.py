@@ -1,5 +1,5 @@
 """What the issue reports of an edit: stretched faces, seam boundary edges and components
-(the self-intersecting faces: `lato2.topology.intersect`, which the closing uses too)."""
+(the self-intersecting faces: `lato2.mesh.intersect`, which the closing uses too)."""
 
 from __future__ import annotations
 

@@ -27,10 +27,10 @@ from lato2.edit.selection import (
 )
 from lato2.edit.stitch import ALIGNS, stitch
 from lato2.edit.transform import naive, transform_part
+from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.io import MeshFormatError, load_mesh
 from lato2.mesh.points import MESH_FORMATS
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.intersect import self_intersecting_faces
 
 
 def check_output(out: str | Path) -> Path:

@@ -24,6 +24,7 @@ from lato2.generate.anchor import poisson_mesh
 from lato2.generate.pipeline import Models, TooFewVertices, generate
 from lato2.generate.plot import GalleryRow
 from lato2.mesh.polymesh import PolyMesh
+from lato2.mesh.quality import quality_report
 from lato2.metrics.sampling import triangle_frames
 from lato2.metrics.surface import surface_metrics
 from lato2.tvae.evaluate import NO_SURFACE
@@ -32,6 +33,11 @@ from lato2.vflow.sample import Sampler
 
 ITEM_KEYS = ("points", "normals", "mode", "vertices", "faces_poly_index", "faces_poly_size")
 SURFACE_KEYS = ("cd_l1", "cd_l2", "hd", "nc")
+QUALITY_KEYS = (  # of `quality_report`, averaged over meshes by `quality_summary`
+    "components", "boundary_edge_share", "non_manifold_edges", "non_manifold_vertices",
+    "misoriented_edges", "self_intersecting_faces", "small_angle_share", "quad_share",
+    "drift_mean", "drift_p99", "surface_drift_mean", "surface_drift_p99",
+)  # fmt: skip
 
 
 def surface_scores(pred: PolyMesh, gt: PolyMesh, params: Params) -> dict[str, float]:
@@ -112,6 +118,9 @@ def evaluate_mesh(
             poisson_num_polygons=p.num_faces,
             poisson_boundary_edge_share=boundary_edge_share(p),
         )
+    # what an artist checks, on each mesh against the same stored surface points
+    meshes = {"ours": ours, "truth": truth, **({"poisson": p} if anchor else {})}
+    s["quality"] = {k: quality_report(m, item["points"]) for k, m in meshes.items()}
     return MeshRecord(item["id"], n, s, ours, truth, pts)
 
 
@@ -136,11 +145,33 @@ def summarize(records: Sequence[MeshRecord], anchor: bool = True) -> dict[str, A
         for k in (*SURFACE_KEYS, "quad_share", "num_polygons", "boundary_edge_share", "seconds"):
             out[f"poisson_{k}"] = mean(f"poisson_{k}")
         out["poisson_vertex_count_rel_err"] = rel_err("poisson_generated")
+    out["quality"] = quality_summary([r.scores["quality"] for r in records])
     out["per_mesh"] = [
         {"id": r.id, "requested": r.requested, "generated": int(r.scores["generated"]),
          "cd_l1": float(r.scores["cd_l1"])}
         for r in records
     ]  # fmt: skip
+    return out
+
+
+def quality_summary(reports: Sequence[dict[str, dict[str, Any]]]) -> dict[str, Any]:
+    """Per mesh kind (ours, truth, poisson): the mean of each `QUALITY_KEYS` report value
+    over the meshes where it is defined, and ``meshes_non_manifold`` (meshes with a
+    non-manifold edge); for ours, ``drift_p99_excess_max``, the largest excess of a mesh's
+    surface drift p99 over its truth's (the truth itself sits about 1.5% of the diagonal off
+    its own points, so compare with it, not with zero)."""
+    out: dict[str, Any] = {}
+    for kind in reports[0]:
+        rows = [r[kind] for r in reports]
+        means = {}
+        for k in QUALITY_KEYS:
+            vals = [row[k] for row in rows if row.get(k) is not None]
+            means[k] = float(np.mean(vals)) if vals else None
+        means["meshes_non_manifold"] = sum(row["non_manifold_edges"] > 0 for row in rows)
+        out[kind] = means
+    pairs = [(r["ours"]["surface_drift_p99"], r["truth"]["surface_drift_p99"]) for r in reports]
+    excess = [a - b for a, b in pairs if a is not None and b is not None]
+    out["ours"]["drift_p99_excess_max"] = float(max(excess)) if excess else None
     return out
 
 

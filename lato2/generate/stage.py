@@ -53,6 +53,8 @@ EVALUATE_HEADLINE = {
         for row in ("gt_tvae", "gt_tflow", "vvae_tflow", "vflow_tflow")
     },
     "count_increasing_share": "vertex_count.increasing_share",
+    "ours_non_manifold_edges": "quality.ours.non_manifold_edges",
+    "ours_drift_p99_excess_max": "quality.ours.drift_p99_excess_max",
 }
 
 GALLERY_FILE = "gallery.png"
@@ -142,6 +144,7 @@ def evaluate_tables(
             "ours": _surface_row(gen),
             "poisson": _surface_row(gen, "poisson_"),
         }
+        tables["quality"] = gen["quality"]  # each output's report, beside the truth's and Poisson's
         rows: dict[str, dict[str, float]] = {}
         rows["gt_tvae"] = _surface_row(
             tvae_eval.mean_scores(tvae_eval.evaluate_meshes(models.tvae, store, idx, params))

@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.manifold import chained_pairs, corner_fans, edge_groups
 from lato2.mesh.polymesh import PolyMesh
 from lato2.utils.seeding import rng_for
@@ -56,7 +57,7 @@ def quality_report(mesh: PolyMesh, reference: np.ndarray | None = None) -> dict[
         "non_manifold_edges": int((count > 2).sum()),
         "non_manifold_vertices": int((fans_per_vertex > 1).sum()),
         "misoriented_edges": int((fi[order[two]] == fi[order[two + 1]]).sum()),
-        "self_intersecting_faces": self_intersecting_faces(mesh),
+        "self_intersecting_faces": welded_self_intersections(mesh),
         "small_angle_share": small_angle_share(mesh),
         "quad_share": float((mesh.face_size == 4).mean()) if mesh.num_faces else None,
     }
@@ -78,23 +79,11 @@ def _components(mesh: PolyMesh, order: np.ndarray, start: np.ndarray, count: np.
     return int(connected_components(g, directed=False)[0])
 
 
-def self_intersecting_faces(mesh: PolyMesh) -> int:
-    """Polygons with a fan triangle that pymeshlab selects as intersecting another, found on
-    the mesh with coincident vertices welded: pymeshlab skips triangles that share a vertex,
-    and the copies `make_edge_manifold` makes at a bow-tie would otherwise make its two fans
-    "intersect" where they only touch."""
-    welded = mesh.welded()
-    tris, poly = welded.triangulate()
-    if not len(tris):
-        return 0
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    verts = welded.vertices
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=verts, face_matrix=tris.astype(np.int32)))
-    ms.compute_selection_by_self_intersections_per_face()
-    hit = np.asarray(ms.current_mesh().face_selection_array(), bool)
-    return int(np.unique(poly[hit]).size)
+def welded_self_intersections(mesh: PolyMesh) -> int:
+    """`self_intersecting_faces` of the mesh with coincident vertices welded: pymeshlab skips
+    triangles that share a vertex, and the copies `make_edge_manifold` makes at a bow-tie
+    would otherwise make its two fans "intersect" where they only touch."""
+    return self_intersecting_faces(mesh.welded())
 
 
 def small_angle_share(mesh: PolyMesh, degrees: float = SMALL_ANGLE_DEG) -> float | None:

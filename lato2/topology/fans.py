@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sampling import triangle_frames
 from lato2.topology.close import boundary_loops
-from lato2.topology.intersect import self_intersecting_mask
 
 
 def centre_fans(

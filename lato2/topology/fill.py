@@ -3,7 +3,7 @@ face count as it was.
 
 `lato2.topology.close` proposes each loop's minimum-area fill; a minimum-area fill of a long
 twisted loop can cut through the surface, and a hole is the lesser defect, so a fill face is
-taken only when it cuts nothing (pymeshlab's test, `lato2.topology.intersect`). Generation
+taken only when it cuts nothing (pymeshlab's test, `lato2.mesh.intersect`). Generation
 and editing both close through `lato2.topology.repair`, which calls this.
 """
 
@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from lato2.mesh.intersect import self_intersecting_faces, self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import polygon_edge_keys
-from lato2.topology.intersect import self_intersecting_faces, self_intersecting_mask
 
 FILL_UNITS = ("loop", "triangle")
 

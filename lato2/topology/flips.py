@@ -22,9 +22,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import edge_keys, polygon_edge_keys
-from lato2.topology.intersect import self_intersecting_mask
 
 
 def agreement_at(

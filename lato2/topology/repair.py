@@ -11,10 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from lato2.config.close import CloseConfig
+from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import boundary_loops, close_holes
 from lato2.topology.fill import clean_fills
-from lato2.topology.intersect import self_intersecting_mask
 
 
 def repair(

@@ -1,11 +1,10 @@
 """Which polygons cut another: pymeshlab's self-intersection test, per polygon.
 
 The hole closing accepts a fill, a fan or a flip only when it cuts nothing
-(`lato2.topology.fill`, `fans`, `flips`, `repair`), and editing reports the count; so the
-test lives here, below both. Polygons count once, whichever of their fan triangles is hit.
-(`lato2.mesh.quality.self_intersecting_faces` is a separate count, for the quality report:
-on the mesh with coincident vertices welded first. The closing's tests run on the vertices
-as they are, as they always have.)
+(`lato2.topology.fill`, `fans`, `flips`, `repair`), editing reports the count, and every
+written mesh's quality report holds it (`lato2.mesh.quality`, on the mesh with coincident
+vertices welded first); so the one test lives here, below all of them. Polygons count once,
+whichever of their fan triangles is hit.
 """
 
 from __future__ import annotations
