@@ -242,7 +242,9 @@ class VVAE(nn.Module):
         pos, hit = find_keys(keys, voxel_keys(x.coords, self.latent_res))
         if keys.numel() == 0 or not bool(hit.all()):
             raise ValueError("points fall in latent voxels outside the support (coarse_coords)")
-        feats = self.no_points.expand(keys.numel(), -1).index_put((pos,), x.feats)
+        # in x's dtype: under bf16 autocast the projected feats are bf16, the parameter fp32
+        fill = self.no_points.to(x.feats.dtype).expand(keys.numel(), -1)
+        feats = fill.index_put((pos,), x.feats)
         coords = support[order].to(x.coords.dtype)
         return SparseTensor(coords, feats, self.latent_res, x.batch_size)
 
