@@ -8,6 +8,9 @@ importing a module to look at ``sys.modules`` would miss it.
 from __future__ import annotations
 
 import ast
+import json
+import subprocess
+import sys
 from functools import cache
 from pathlib import Path
 
@@ -82,3 +85,14 @@ def closure(start: str) -> set[str]:
 
 def all_modules(package: str = "lato2") -> list[str]:
     return sorted(module_name(p) for p in (ROOT / package).rglob("*.py"))
+
+
+def loaded_modules(code: str, package: str = "lato2") -> list[str]:
+    """The modules of ``package`` loaded after running ``code`` in a fresh interpreter: what
+    an import really pulls in at run time (a test session has long imported everything)."""
+    tail = "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules"
+    tail += f" if m == {package!r} or m.startswith({package + '.'!r}))))\n"
+    out = subprocess.run(
+        [sys.executable, "-c", code + tail], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    return json.loads(out.stdout.splitlines()[-1])

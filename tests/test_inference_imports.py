@@ -9,22 +9,14 @@ vertex file that does not exist), so the modules their bodies import are loaded 
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+from imports import ROOT, loaded_modules
 
 
 def _train_modules(code: str) -> list[str]:
     """The ``lato2.train*`` modules loaded after running ``code`` in a fresh interpreter."""
-    tail = "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules if m == "
-    tail += "'lato2.train' or m.startswith('lato2.train.'))))\n"
-    out = subprocess.run(
-        [sys.executable, "-c", code + tail], capture_output=True, text=True, check=True, cwd=ROOT
-    )
-    return json.loads(out.stdout.splitlines()[-1])
+    return loaded_modules(code, "lato2.train")
 
 
 def _command(argv: list[str], error: str) -> str:

@@ -9,21 +9,7 @@ repair. The runtime check runs in a fresh interpreter (this test session has lon
 
 from __future__ import annotations
 
-import json
-import subprocess
-import sys
-
-from imports import ROOT, closure
-
-
-def _loaded(code: str) -> list[str]:
-    """The ``lato2`` modules loaded after running ``code`` in a fresh interpreter."""
-    tail = "\nimport sys, json\nprint(json.dumps(sorted(m for m in sys.modules"
-    tail += " if m == 'lato2' or m.startswith('lato2.'))))\n"
-    out = subprocess.run(
-        [sys.executable, "-c", code + tail], capture_output=True, text=True, check=True, cwd=ROOT
-    )
-    return json.loads(out.stdout.splitlines()[-1])
+from imports import closure, loaded_modules
 
 
 def _edit(modules: list[str] | set[str]) -> list[str]:
@@ -31,7 +17,7 @@ def _edit(modules: list[str] | set[str]) -> list[str]:
 
 
 def test_refine_loads_no_editing_module() -> None:
-    assert _edit(_loaded("import lato2.generate.refine")) == []
+    assert _edit(loaded_modules("import lato2.generate.refine")) == []
     assert _edit(closure("lato2.generate.refine")) == []
 
 
@@ -44,4 +30,4 @@ def test_the_closing_loads_no_model_code() -> None:
 
 def test_the_check_sees_editing_modules() -> None:
     """Editing does load itself, so an empty list above means something."""
-    assert "lato2.edit.merge" in _edit(_loaded("import lato2.edit.merge"))
+    assert "lato2.edit.merge" in _edit(loaded_modules("import lato2.edit.merge"))
