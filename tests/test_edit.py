@@ -5,6 +5,7 @@ held latents, errors), not the quality of the regenerated faces."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from lato2.edit.stitch import stitch
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
+from lato2.mesh.quality import quality_report
 from lato2.nn.io import save_model
 from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.model import TFlow
@@ -237,6 +239,31 @@ def test_new_faces_are_marked_by_face_group_and_colour(tmp_path: Path) -> None:
     assert load_mesh(tmp_path / "m.ply").num_faces == 8  # fan triangles
     with pytest.raises(ValueError):
         save_marked(tmp_path / "m.obj", mesh, np.array([True, False, False, False]))
+
+
+def test_an_edited_mesh_is_written_edge_manifold_with_its_marks_and_report(
+    tmp_path: Path,
+) -> None:
+    """A new face on an edge that two kept faces already share is dropped by the repair, and
+    the marks of the faces it keeps still say which are new."""
+    from lato2.edit.io import save_marked
+    from lato2.mesh.points import report_path
+
+    grid = _grid(3, 3, 0.0)  # four kept quads in a 3 x 3 vertex grid
+    apex = grid.num_vertices
+    v = np.vstack([grid.vertices, [[0.5, 0.5, 1.0]]])
+    a, b = (int(x) for x in grid.polygons()[0][:2])  # a side of the first quad
+    flaps = [np.array([a, b, apex]), np.array([b, a, apex])]  # two new faces on that side
+    mesh = PolyMesh.from_polygons(v, [*grid.polygons(), *flaps])
+    new = np.array([False, False, False, False, True, True])
+    rep = save_marked(tmp_path / "m.obj", mesh, new)
+    back = load_obj(tmp_path / "m.obj")
+    assert quality_report(back)["non_manifold_edges"] == 0
+    assert rep["repaired"]["removed_faces"] >= 1 and rep["non_manifold_edges"] == 0
+    assert rep["new_faces"] == back.num_faces - 4 >= 0  # the four kept quads stay kept
+    text = (tmp_path / "m.obj").read_text()
+    assert text.count("\ng ") == 2 and text.index("g kept") < text.index("g new")
+    assert json.loads(report_path(tmp_path / "m.obj").read_text()) == rep
 
 
 def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: Models) -> None:

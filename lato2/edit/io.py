@@ -1,5 +1,5 @@
-"""Writing an edited mesh with its new faces marked (kept here, not in `lato2.mesh`, so
-that editing changes no code the data stages depend on).
+"""Writing an edited mesh, edge-manifold, with its new faces marked and its quality report
+(kept here, not in `lato2.mesh`, so that editing changes no code the data stages depend on).
 
 OBJ: the kept faces in face group ``kept``, the regenerated ones in ``new`` (polygons kept,
 `format_obj`'s bytes otherwise). PLY / GLB (fan triangles, as `save_mesh`): new faces red
@@ -9,11 +9,13 @@ OBJ: the kept faces in face group ``kept``, the regenerated ones in ``new`` (pol
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
+from lato2.mesh.manifold import manifold_sources
 from lato2.mesh.obj import format_obj
-from lato2.mesh.points import MESH_FORMATS
+from lato2.mesh.points import MESH_FORMATS, write_report
 from lato2.mesh.polymesh import PolyMesh
 from lato2.utils.atomic import atomic_path, write_text
 
@@ -38,19 +40,27 @@ def grouped_obj(mesh: PolyMesh, new: np.ndarray) -> str:
     return "\n".join(lines) + "\n"
 
 
-def save_marked(path: str | Path, mesh: PolyMesh, new: np.ndarray) -> None:
-    """The mesh to OBJ, PLY or GLB with its ``new`` [F] faces marked (module docstring)."""
+def save_marked(
+    path: str | Path, mesh: PolyMesh, new: np.ndarray, reference: np.ndarray | None = None
+) -> dict[str, Any]:
+    """The mesh made edge-manifold (`manifold_sources`: the marks follow the polygons it
+    keeps) to OBJ, PLY or GLB with its ``new`` [F] faces marked (module docstring), and its
+    quality report beside it (`lato2.mesh.points.write_report`, against ``reference``
+    points, with ``new_faces``); returns the report."""
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in MESH_FORMATS:
         raise ValueError(f"{path}: output must be one of {', '.join(MESH_FORMATS)}")
+    mesh, repaired, src = manifold_sources(mesh)
+    new = np.asarray(new, bool)[src]
     if ext == ".obj":
         write_text(path, grouped_obj(mesh, new))
-        return
-    import trimesh
+    else:
+        import trimesh
 
-    tris, poly = mesh.triangulate()
-    colours = np.where(np.asarray(new, bool)[poly, None], NEW_COLOUR, KEPT_COLOUR)
-    tm = trimesh.Trimesh(mesh.vertices, tris, face_colors=colours, process=False)
-    with atomic_path(path) as tmp:
-        tm.export(str(tmp), file_type=ext[1:])
+        tris, poly = mesh.triangulate()
+        colours = np.where(new[poly, None], NEW_COLOUR, KEPT_COLOUR)
+        tm = trimesh.Trimesh(mesh.vertices, tris, face_colors=colours, process=False)
+        with atomic_path(path) as tmp:
+            tm.export(str(tmp), file_type=ext[1:])
+    return write_report(path, mesh, reference, repaired, new_faces=int(new.sum()))

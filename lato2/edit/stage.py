@@ -63,11 +63,16 @@ def read_welded(path: str | Path) -> tuple[PolyMesh, np.ndarray]:
 
 
 def _write(out: Path, edit: Edit) -> dict[str, Any]:
-    save_marked(out, edit.mesh, edit.new)
+    # the drift reference: the vertices of the kept faces, the inputs where the edit kept them
+    m = edit.mesh
+    corner_new = np.repeat(np.asarray(edit.new, bool), m.face_size)
+    used = np.unique(m.face_index[~corner_new])
+    q = save_marked(out, m, edit.new, m.vertices[used] if len(used) else None)
     return {
-        "vertices": edit.mesh.num_vertices,
-        "faces": edit.mesh.num_faces,
-        "new_faces": int(edit.new.sum()),
+        "vertices": q["num_vertices"],
+        "faces": q["num_faces"],
+        "new_faces": q["new_faces"],
+        "faces_removed_by_repair": q["repaired"]["removed_faces"],
         "filled_faces": int(edit.filled.sum()),
         "junction_vertices": int(edit.junction.sum()),
         "repeated_faces_dropped": edit.repeated,

@@ -47,13 +47,22 @@ COUNT_KEYS = ("collapsed_corners", "removed_faces", "split_vertices", "flipped_f
 def make_edge_manifold(mesh: PolyMesh) -> tuple[PolyMesh, dict[str, int]]:
     """``(mesh with no edge of more than two polygons, no multi-fan vertex and consistent
     orientation where possible, counts of each change)``; the rules in the module docstring."""
+    out, counts, _ = manifold_sources(mesh)
+    return out, counts
+
+
+def manifold_sources(mesh: PolyMesh) -> tuple[PolyMesh, dict[str, int], np.ndarray]:
+    """`make_edge_manifold`, plus ``[F']`` the input polygon of each output polygon (the
+    kept ones keep their order): a per-polygon mark, such as editing's new faces, follows the
+    repair through it."""
     counts = dict.fromkeys(COUNT_KEYS, 0)
-    out, counts["collapsed_corners"], removed = _simple_polygons(mesh)
-    out, dropped = _drop_overshared(out)
-    counts["removed_faces"] = removed + dropped
+    out, counts["collapsed_corners"], bad = _simple_polygons(mesh)
+    out, alive = _drop_overshared(out)
+    src = np.flatnonzero(~bad)[alive]
+    counts["removed_faces"] = int(bad.sum() + (~alive).sum())
     out, counts["split_vertices"] = _split_fans(out)
     out, counts["flipped_faces"] = _orient(out)
-    return (mesh if not any(counts.values()) else out), counts
+    return (mesh if not any(counts.values()) else out), counts, src
 
 
 # ------------------------------------------------------------------ shared with the report
@@ -108,10 +117,11 @@ def corner_fans(mesh: PolyMesh, pairs: np.ndarray) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ the four rules
-def _simple_polygons(mesh: PolyMesh) -> tuple[PolyMesh, int, int]:
-    """Rule 1: (mesh, corners collapsed, polygons removed)."""
+def _simple_polygons(mesh: PolyMesh) -> tuple[PolyMesh, int, np.ndarray]:
+    """Rule 1: (mesh, corners collapsed, ``[F]`` the polygons removed)."""
+    none = np.zeros(mesh.num_faces, bool)
     if not mesh.num_faces:
-        return mesh, 0, 0
+        return mesh, 0, none
     fi, fs = mesh.face_index, mesh.face_size
     face = np.repeat(np.arange(mesh.num_faces), fs)
     keep = fi != fi[next_corner(fs)]
@@ -123,17 +133,17 @@ def _simple_polygons(mesh: PolyMesh) -> tuple[PolyMesh, int, int]:
     bad = repeat | (size < 3)
     collapsed = int((~keep & ~bad[face]).sum())
     if not collapsed and not bad.any():
-        return mesh, 0, 0
+        return mesh, 0, none
     keep &= ~bad[face]
-    return PolyMesh(mesh.vertices, fi[keep], size[~bad]), collapsed, int(bad.sum())
+    return PolyMesh(mesh.vertices, fi[keep], size[~bad]), collapsed, bad
 
 
-def _drop_overshared(mesh: PolyMesh) -> tuple[PolyMesh, int]:
-    """Rule 2: (mesh, polygons removed)."""
+def _drop_overshared(mesh: PolyMesh) -> tuple[PolyMesh, np.ndarray]:
+    """Rule 2: (mesh, ``[F]`` the polygons kept)."""
     order, start, count = edge_groups(mesh)
     over = np.flatnonzero(count > 2)
     if not len(over):
-        return mesh, 0
+        return mesh, np.ones(mesh.num_faces, bool)
     fi, off = mesh.face_index, mesh.face_offsets
     face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
     edge_of = np.full(fi.size, len(count), np.int64)  # zero-length sides: a dummy edge
@@ -166,7 +176,7 @@ def _drop_overshared(mesh: PolyMesh) -> tuple[PolyMesh, int]:
             alive[f] = False
             alive_count[edge_of[off[f] : off[f + 1]]] -= 1
     kept = [p for p, a in zip(mesh.polygons(), alive, strict=True) if a]
-    return PolyMesh.from_polygons(mesh.vertices, kept), int((~alive).sum())
+    return PolyMesh.from_polygons(mesh.vertices, kept), alive
 
 
 def _split_fans(mesh: PolyMesh) -> tuple[PolyMesh, int]:

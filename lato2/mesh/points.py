@@ -112,8 +112,19 @@ def save_mesh(
         tm = trimesh.Trimesh(mesh.vertices, tris, process=False)
         with atomic_path(path) as tmp:
             tm.export(str(tmp), file_type=ext[1:])
-    if not report:
-        return None
-    out = {**quality_report(mesh, reference), "repaired": repaired}
+    return write_report(path, mesh, reference, repaired) if report else None
+
+
+def write_report(
+    path: str | Path,
+    mesh: PolyMesh,
+    reference: np.ndarray | None,
+    repaired: dict[str, int],
+    **extra: Any,
+) -> dict[str, Any]:
+    """The quality report of the written ``mesh`` (with the repair's counts and ``extra``
+    keys) to `report_path` of ``path``, atomically; returned. Every mesh writer calls it
+    after its mesh file, so a report always describes a whole mesh."""
+    out = {**quality_report(mesh, reference), "repaired": repaired, **extra}
     write_json(report_path(path), out)
     return out
