@@ -54,6 +54,39 @@ def test_boundary_and_quad_shares() -> None:
 
 
 @pytest.mark.slow
+def _a_custom_structure_reaches_the_vflow(models_dir: Path, points: np.ndarray, p: Params) -> None:
+    """`generate(structure_fn=...)`: S is computed once, by the plug-in (the image
+    condition's structure flow will be one), and the V-Flow samples on exactly those cells."""
+    import lato2.vflow.sample as vflow_sample
+    from lato2.generate.pipeline import generate, load_models
+    from lato2.mesh.normalize import bbox_transform
+    from lato2.vflow.structure import PointStructure
+
+    centre, scale = bbox_transform(points)
+    x = ((points - centre) / scale).astype(np.float32)
+
+    def lower_half(pts: np.ndarray, res: int) -> np.ndarray:  # a StructureFn
+        cells = PointStructure(0)(pts, res)
+        return cells[cells[:, 2] <= np.median(cells[:, 2])]
+
+    seen: list[np.ndarray] = []
+    real = vflow_sample.sample_latent
+
+    def spy(vflow, stats, cells, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+        seen.append(np.asarray(cells))
+        return real(vflow, stats, cells, *args, **kwargs)
+
+    vflow_sample.sample_latent = spy
+    try:
+        models = load_models(models_dir)
+        g = generate(x, None, 20, models, p, vflow_sample.sampler_of(p), structure_fn=lower_half)
+    finally:
+        vflow_sample.sample_latent = real
+    want = lower_half(x, p.grid.latent_res)
+    assert len(want) < len(PointStructure(0)(x, p.grid.latent_res))  # a real restriction
+    assert len(seen) == 1 and np.array_equal(seen[0], want) and np.array_equal(g.structure, want)
+
+
 def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     p = _params()
     store, _, _ = tiny_project(tmp_path, p, latent_std=0.3)
@@ -88,6 +121,7 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     assert len(np.unique(out.vertices, axis=0)) == 60
     lo, hi = fox.vertices.min(0), fox.vertices.max(0)
     slack = (hi - lo).max() / p.grid.latent_res  # S's cells reach a cell past the points
+    _a_custom_structure_reaches_the_vflow(tmp_path, fox.vertices, p)
     assert (out.vertices >= lo - slack).all() and (out.vertices <= hi + slack).all()
     # a point-cloud condition (NPY) and OBJ output, with the default agreement filter (on
     # random weights the closing may leave no face at all: the file then holds the vertices)

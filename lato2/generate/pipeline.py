@@ -114,7 +114,7 @@ def generate(
     g = params.generate
     _, _, v = generate_vertices(
         models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
-        sampler, key, structure_points=src, oversample=g.vertex_oversample,
+        sampler, key, cells=cells, oversample=g.vertex_oversample,
     )  # fmt: skip
     v = refine_vertices(v, num_vertices, points, g, sampler.count_decode, normals)
     v = v.astype(np.float32)

@@ -45,8 +45,9 @@ def evaluate_meshes(
         item = store.get(int(i), keys=("points", "normals", "mode", "vertices"))
         n = max(1, round(count_scale * int(item["num_vertices"])))
         pts, nrm = condition_pool(item)
+        cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
         _, fine, pos = generate_vertices(
-            vflow, vvae, stats, pts, nrm, n, sampler, item["id"], item["points"]
+            vflow, vvae, stats, pts, nrm, n, sampler, item["id"], cells
         )
         gt = np.asarray(item["vertices"], np.float64)
         scores = score_mesh(fine, pos, gt, vvae.fine_res)
@@ -122,7 +123,7 @@ def _reference_vertices(
     count = n if sampler.count_decode else None
 
     def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:  # always on the mesh's own S
-        return generate_vertices(vflow, vvae, stats, p, q, n, sampler, key, item["points"])[2]
+        return generate_vertices(vflow, vvae, stats, p, q, n, sampler, key, cells)[2]
 
     device = next(vvae.parameters()).device
     mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)

@@ -22,13 +22,13 @@ import numpy as np
 import torch
 
 from lato2.config import Params
-from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import generator_for, guided, noise_like, sample
 from lato2.nn.io import load_checked
 from lato2.sparse import SparseTensor
 from lato2.vflow.loss import condition_subset
 from lato2.vflow.model import VFlow
+from lato2.vflow.structure import PointStructure
 from lato2.vvae.model import VVAE, decoded_vertices
 
 
@@ -137,17 +137,19 @@ def generate_vertices(
     num_vertices: int,
     sampler: Sampler,
     key: str,
-    structure_points: np.ndarray | None = None,
+    cells: np.ndarray | None = None,
     oversample: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """S from the cloud (``structure_points``, default ``points``), the V-Flow's latent on
-    S for the condition ``points`` (+ ``normals``), the V-VAE's decoding: (S cells [C,3],
-    fine cells [n,3], vertex positions [n,3]) in [-0.5, 0.5]. With count control at
+    """The V-Flow's latent on the structure S ``cells [C,3]`` at its ``latent_res`` (None:
+    the occupied cells of ``points``, `PointStructure`) for the condition ``points``
+    (+ ``normals``), and the V-VAE's decoding: (S cells [C,3], fine cells [n,3], vertex
+    positions [n,3]) in [-0.5, 0.5]. A caller that chose S (`lato2.generate.pipeline`'s
+    ``structure_fn``) passes it, so the flow samples on exactly that S. With count control at
     decoding the V-VAE keeps ``oversample`` x ``num_vertices`` voxels (candidates that
     `lato2.generate.refine.thin` brings back to the count); the V-Flow's count factor is
     ``num_vertices`` either way."""
-    src = points if structure_points is None else structure_points
-    cells = point_cells(src, vflow.config.latent_res, sampler.dilation)
+    if cells is None:
+        cells = PointStructure(sampler.dilation)(points, vflow.config.latent_res)
     z = sample_latent(
         vflow, stats, cells, points, normals, num_vertices,
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
