@@ -16,9 +16,9 @@ import numpy as np
 import torch
 
 from lato2.config import Params
-from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
+from lato2.metrics.scores import by_source as source_split
 from lato2.tflow.connect import decode_sample, face_config, predict_edges
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, denoise_topology
@@ -110,14 +110,6 @@ def split_by_size(results: Sequence[MeshResult], max_vertices: int) -> dict[str,
 def by_source(
     results: Sequence[MeshResult], keys: Sequence[str] = ("edge_f1", "face_f1")
 ) -> dict[str, float | int]:
-    """``synth_<key>`` and ``real_<key>`` means (and ``*_num_meshes``): synthetic meshes are
-    the controlled check that the flow learns a distribution it has seen, real ones the
-    product, and a mean over both hides which one moved."""
-    out: dict[str, float | int] = {}
-    for name, synthetic in (("synth", True), ("real", False)):
-        group = [r for r in results if r.id.startswith(SYNTHETIC_ID_PREFIX) == synthetic]
-        out[f"{name}_num_meshes"] = len(group)
-        if group:
-            means = mean_scores(group)
-            out.update({f"{name}_{k}": means[k] for k in keys})
-    return out
+    """`lato2.metrics.scores.by_source` of the meshes' T-VAE scores (`mean_scores`)."""
+    ids = [r.id for r in results]
+    return source_split(ids, lambda group: mean_scores([results[j] for j in group]), keys)

@@ -11,12 +11,12 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.data.store import SampleStore
 from lato2.flow import generator_for, noise_like
 from lato2.grid import voxelize
+from lato2.metrics.scores import by_source
 from lato2.metrics.scores import mean_scores as mean_of
 from lato2.utils.seeding import rng_for
 from lato2.vflow.condition import farthest_points
@@ -75,9 +75,10 @@ def reference_scores(
     store: SampleStore,
     indices: Sequence[int],
     sampler: Sampler,
-) -> dict[str, dict[str, float]]:
+) -> dict[str, dict[str, float | int]]:
     """Per source (``flow`` and each of `REFERENCES`), mean `REFERENCE_KEYS` over the meshes
-    at ``indices``, split into ``synth_*`` and ``real_*`` too. ``surface_dist`` is the mean
+    at ``indices``, and the synthetic and real meshes apart (`lato2.metrics.scores.by_source`:
+    ``synth_*``, ``real_*``, ``*_num_meshes``). ``surface_dist`` is the mean
     distance of a generated vertex to the nearest stored surface point."""
     from scipy.spatial import cKDTree
 
@@ -90,21 +91,16 @@ def reference_scores(
         for kind, pos in _reference_vertices(vflow, vvae, stats, item, other, sampler).items():
             scores = score_mesh(voxelize(pos, vvae.fine_res), pos, gt, vvae.fine_res)
             scores["surface_dist"] = float(tree.query(pos)[0].mean()) if len(pos) else 1.0
-            scores["synthetic"] = float(item["id"].startswith(SYNTHETIC_ID_PREFIX))
             rows[kind].append(scores)
-    out: dict[str, dict[str, float]] = {}
+    ids = [item["id"] for item in items]
+    out: dict[str, dict[str, float | int]] = {}
     for kind, rs in rows.items():
-        m = {k: float(np.mean([r[k] for r in rs])) for k in REFERENCE_KEYS}
-        for name, flag in (("synth", 1.0), ("real", 0.0)):
-            group = [r for r in rs if r["synthetic"] == flag]
-            m.update(
-                {
-                    f"{name}_{k}": float(np.mean([r[k] for r in group]))
-                    for k in REFERENCE_KEYS
-                    if group
-                }
+        out[kind] = {k: float(np.mean([r[k] for r in rs])) for k in REFERENCE_KEYS}
+        out[kind].update(
+            by_source(
+                ids, lambda g, rs=rs: mean_of([rs[j] for j in g], REFERENCE_KEYS), REFERENCE_KEYS
             )
-        out[kind] = m
+        )
     return out
 
 
