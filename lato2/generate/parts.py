@@ -21,12 +21,10 @@ import numpy as np
 from lato2.config import Params
 from lato2.edit.merge import Models as EditModels
 from lato2.edit.stitch import stitch
-from lato2.generate.pipeline import Generated, Models
-from lato2.generate.refine import close_surface, refine_vertices
+from lato2.generate.pipeline import Generated, Models, finish_surface, sample_vertices
 from lato2.grid import voxelize
-from lato2.mesh.manifold import make_edge_manifold
 from lato2.tflow.connect import connect_loaded
-from lato2.vflow.sample import Sampler, generate_vertices
+from lato2.vflow.sample import Sampler
 from lato2.vflow.structure import PointStructure
 
 CONNECT = ("union", "stitch")
@@ -116,11 +114,7 @@ def generate_parts(
             raise ValueError(f"part {j}: {int(inside.sum())} condition points; need 16")
         nrm = None if normals is None else normals[inside]
         local = frame.to_part(points[inside])
-        _, _, v = generate_vertices(
-            models.vflow, models.vvae, models.vflow_stats, local, nrm, num_vertices, sampler,
-            f"{key}/part{j}", oversample=params.generate.vertex_oversample,
-        )  # fmt: skip
-        v = refine_vertices(v, num_vertices, local, params.generate, sampler.count_decode, nrm)
+        v = sample_vertices(local, nrm, num_vertices, models, params, sampler, f"{key}/part{j}")
         say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
         pieces.append(v)
         frames.append(frame)
@@ -137,7 +131,6 @@ def generate_parts(
             m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
             meshes.append(m.with_vertices(f.from_part(m.vertices)))
         mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
-    mesh = close_surface(mesh, params.generate, points, normals).without_unused()
-    mesh, _ = make_edge_manifold(mesh)  # as `generate`: the written mesh is the scored one
+    mesh = finish_surface(mesh, params, points, normals)
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

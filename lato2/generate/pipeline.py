@@ -111,12 +111,7 @@ def generate(
     seconds["structure"] = time.perf_counter() - t0
     say(f"structure S: {len(cells)} cells ({seconds['structure']:.2f} s)")
     t0 = time.perf_counter()
-    g = params.generate
-    _, _, v = generate_vertices(
-        models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
-        sampler, key, cells=cells, oversample=g.vertex_oversample,
-    )  # fmt: skip
-    v = refine_vertices(v, num_vertices, points, g, sampler.count_decode, normals)
+    v = sample_vertices(points, normals, num_vertices, models, params, sampler, key, cells)
     v = v.astype(np.float32)
     seconds["vertices"] = time.perf_counter() - t0
     say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
@@ -128,8 +123,38 @@ def generate(
         v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
         structure=cells if same_grid else None, key=key,
     )  # fmt: skip
-    # edge-manifold where the faces are made, so the scores describe the mesh that is written
-    mesh, _ = make_edge_manifold(close_surface(mesh, g, points, normals).without_unused())
+    mesh = finish_surface(mesh, params, points, normals)
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)
+
+
+def sample_vertices(
+    points: np.ndarray,
+    normals: np.ndarray | None,
+    num_vertices: int,
+    models: Models,
+    params: Params,
+    sampler: Sampler,
+    key: str,
+    cells: np.ndarray | None = None,
+) -> np.ndarray:
+    """The vertex half of generation: the V-Flow + V-VAE vertices on S ``cells`` (None: the
+    condition's occupied cells), refined toward the count and the surface
+    (`refine_vertices`). Part-wise generation runs it per part, in the part's frame."""
+    g = params.generate
+    _, _, v = generate_vertices(
+        models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
+        sampler, key, cells=cells, oversample=g.vertex_oversample,
+    )  # fmt: skip
+    return refine_vertices(v, num_vertices, points, g, sampler.count_decode, normals)
+
+
+def finish_surface(
+    mesh: PolyMesh, params: Params, points: np.ndarray, normals: np.ndarray | None
+) -> PolyMesh:
+    """The end of every generation path: the hole closing (`close_surface`), then the mesh
+    made edge-manifold where its faces are made, so the scores describe the written mesh."""
+    return make_edge_manifold(
+        close_surface(mesh, params.generate, points, normals).without_unused()
+    )[0]
