@@ -118,9 +118,10 @@ def evaluate_mesh(
             poisson_num_polygons=p.num_faces,
             poisson_boundary_edge_share=boundary_edge_share(p),
         )
-    # what an artist checks, on each mesh against the same stored surface points
+    # what an artist checks, each mesh against the condition's surface points: the
+    # reference of the report written beside our mesh, so the two agree
     meshes = {"ours": ours, "truth": truth, **({"poisson": p} if anchor else {})}
-    s["quality"] = {k: quality_report(m, item["points"]) for k, m in meshes.items()}
+    s["quality"] = {k: quality_report(m, pts) for k, m in meshes.items()}
     return MeshRecord(item["id"], n, s, ours, truth, pts)
 
 
