@@ -274,3 +274,32 @@ def test_make_mesh_fails_loudly_when_no_draw_is_clean(monkeypatch: pytest.Monkey
     monkeypatch.setattr(gen, "problem", lambda mesh: "degenerate (near zero-area) face")
     with pytest.raises(gen.SynthError, match="synth-000004.*zero-area"):
         gen.make_mesh(0, 4)
+
+
+def test_sheared_quad_share_flags_quads_sheared_past_half_an_edge() -> None:
+    square = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], float)
+    mesh = PolyMesh.from_polygons(square, [[0, 1, 2, 3]])
+    assert checks.sheared_quad_share(mesh) == 0.0
+    for shift, sheared in ((0.4, False), (0.6, True)):  # the top edge slides right
+        v = square + np.array([[0, 0, 0], [0, 0, 0], [shift, 0, 0], [shift, 0, 0]])
+        assert checks.sheared_quad_share(mesh.with_vertices(v)) == float(sheared)
+    tri = PolyMesh.from_polygons(square[:3], [[0, 1, 2]])
+    assert checks.sheared_quad_share(tri) == 0.0
+
+
+def test_warps_leave_the_quads_of_generated_meshes_well_shaped() -> None:
+    """The gate holds on every part: no warp shears more than MAX_NEW_SHEARED of the quads
+    of a mesh whose primitive had none sheared; a twisted quad cylinder stays readable."""
+    from lato2.synth import recipe
+
+    cfg = SynthConfig(count=40, triangulate_fraction=0.0, deform_fraction=1.0)
+    rng = np.random.default_rng(3)
+    shares = [checks.sheared_quad_share(recipe.draw_part(rng, 400, cfg)[0]) for _ in range(40)]
+    cyl = primitives.cylinder(32, 12)
+    assert checks.sheared_quad_share(cyl) == 0.0
+    bad = cyl.with_vertices(deform.twist(cyl.vertices, 0.6))
+    assert checks.sheared_quad_share(bad) > 0.5  # what the gate exists for
+    state = np.random.default_rng(0)
+    out = recipe._gentle(state, cyl, cyl.vertices, lambda s: deform.twist(cyl.vertices, 0.6 * s))
+    assert out is not None and checks.sheared_quad_share(cyl.with_vertices(out)) <= 0.02
+    assert np.mean(shares) < 0.2

@@ -64,3 +64,19 @@ def problem(mesh: PolyMesh) -> str | None:
     if np.unique(mesh.face_index).size != mesh.num_vertices:
         return "unreferenced vertices"
     return None
+
+
+def sheared_quad_share(mesh: PolyMesh) -> float:
+    """Share of the quads whose shorter diagonal is shorter than their longest side (0 when
+    there are none). Such a quad is sheared past half an edge: its vertices sit on a lattice
+    whose natural edges are other ones, so no model that sees only the vertices can tell its
+    connectivity (docs/experiments.md). A warp must not make many of them."""
+    start = mesh.face_offsets[:-1][mesh.face_size == 4]
+    if len(start) == 0:
+        return 0.0
+    p = mesh.vertices[mesh.face_index[start[:, None] + np.arange(4)]]  # [Q,4,3]
+    side = np.linalg.norm(p - np.roll(p, -1, axis=1), axis=2).max(1)
+    diag = np.minimum(
+        np.linalg.norm(p[:, 0] - p[:, 2], axis=1), np.linalg.norm(p[:, 1] - p[:, 3], axis=1)
+    )
+    return float(np.mean(diag < side))

@@ -17,6 +17,7 @@ from lato2.config.synth import SynthConfig
 from lato2.mesh.normalize import normalize
 from lato2.mesh.polymesh import PolyMesh
 from lato2.synth import deform, primitives
+from lato2.synth.checks import sheared_quad_share
 from lato2.synth.compose import concatenate, place, random_rotation
 from lato2.synth.subdivide import (
     midpoint_split,
@@ -38,6 +39,10 @@ WEIGHTS = {
     "icosphere": 0.5,
 }
 MIN_PART_BUDGET = 12  # a composed mesh gives each part at least this many vertices
+# A warp that shears more than this share of a part's quads past half an edge is retried
+# weaker, down to an eighth of its drawn size, then left out (`_gentle_warp`).
+MAX_NEW_SHEARED = 0.02
+WARP_STRENGTHS = (1.0, 0.5, 0.25, 0.125)
 
 
 def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
@@ -98,14 +103,36 @@ def _subdivided(
     return mesh, [name] if done else []
 
 
-def _warp(rng: np.random.Generator, v: np.ndarray, op: str) -> np.ndarray:
+def _warp(rng: np.random.Generator, v: np.ndarray, op: str, strength: float = 1.0) -> np.ndarray:
+    """Warp ``v`` by ``op`` at ``strength`` times its drawn size. The draws do not depend on
+    ``strength``, so a retry from the same RNG state draws the same warp, only weaker."""
     if op == "twist":
-        return deform.twist(v, rng.uniform(0.15, 0.6) * rng.choice([-1.0, 1.0]))
+        return deform.twist(v, strength * rng.uniform(0.15, 0.6) * rng.choice([-1.0, 1.0]))
     if op == "taper":
-        return deform.taper(v, rng.uniform(0.2, 1.8))
+        return deform.taper(v, 1.0 + strength * (rng.uniform(0.2, 1.8) - 1.0))
     if op == "bend":
-        return deform.bend(v, min(np.pi, rng.uniform(0.3, 1.0) * deform.max_bend_angle(v)))
-    return deform.smooth_noise(v, rng, strength=rng.uniform(0.15, 0.6))
+        return deform.bend(
+            v, strength * min(np.pi, rng.uniform(0.3, 1.0) * deform.max_bend_angle(v))
+        )
+    return deform.smooth_noise(v, rng, strength=strength * rng.uniform(0.15, 0.6))
+
+
+def _gentle(
+    rng: np.random.Generator, mesh: PolyMesh, v: np.ndarray, warp: Callable[[float], np.ndarray]
+) -> np.ndarray | None:
+    """``warp(strength)`` at the largest of ``WARP_STRENGTHS`` that shears at most
+    ``MAX_NEW_SHEARED`` more of the quads than before (`sheared_quad_share`), or None when
+    none does. ``warp`` draws from ``rng``, and the same draws at any strength, so the RNG
+    ends where one call leaves it, however many strengths were tried."""
+    before = sheared_quad_share(mesh.with_vertices(v))
+    state, out = rng.bit_generator.state, None
+    for strength in WARP_STRENGTHS:
+        rng.bit_generator.state = state
+        w = warp(strength)
+        if sheared_quad_share(mesh.with_vertices(w)) <= before + MAX_NEW_SHEARED:
+            out = w
+            break
+    return out
 
 
 def draw_part(rng: np.random.Generator, budget: int, cfg: SynthConfig) -> tuple[PolyMesh, str]:
@@ -121,12 +148,16 @@ def draw_part(rng: np.random.Generator, budget: int, cfg: SynthConfig) -> tuple[
     if not mesh.is_watertight():
         ops.insert(0, "open")
     if rng.random() < 0.7:  # elongate/flatten before warping, so warps act on varied shapes
-        mesh = place(mesh, np.eye(3), rng.uniform(0.35, 1.0, size=3), np.zeros(3))
+        v0 = mesh.vertices
+        w = _gentle(rng, mesh, v0, lambda s: v0 * rng.uniform(0.35, 1.0, size=3) ** s)
+        mesh = mesh if w is None else mesh.with_vertices(w)
     warps = [op for op in ("twist", "taper", "bend", "noise") if rng.random() < cfg.deform_fraction]
     v = mesh.vertices
     for op in rng.permutation(warps):
-        v = _warp(rng, v, str(op))
-        ops.append(str(op))
+        w = _gentle(rng, mesh, v, lambda s, op=str(op), v=v: _warp(rng, v, op, s))
+        if w is not None:
+            v = w
+            ops.append(str(op))
     return mesh.with_vertices(v), "+".join([kind, *ops])
 
 
