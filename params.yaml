@@ -56,15 +56,7 @@ metrics:
   num_points: 10000
 topo:
   max_face_sides: 32
-  min_wedge_fraction: 0.5
-  sure_wedge_fraction: 0.6
   weak_edge_prob: 0.5
-  refine_passes: 1
-  max_ngon_nonplanarity: 0.25
-  min_gap_sides: 3
-  gap_passes: 6
-  gap_fold_cos: -0.5
-  triangle_mesh_quad_share: 0.05
 data: {use_synthetic: true}
 vvae:
   point_width: 32

@@ -3,40 +3,26 @@
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
 from typing import Annotated
 
 import typer
 
 from pipeline.common import CheckpointOpt, ParamsOpt, SplitOpt, StoreOpt
-from pipeline.vae import MetricsOut, OutDirOpt, evaluate_metrics, train_stage
+from pipeline.vae import MetricsOut, echo_metrics, evaluate_metrics, train_command
+
+_echo = echo_metrics(
+    "{num_meshes} meshes, edge F1 {edge_f1:.4f}, face F1 {face_f1:.4f}, CD-L1 {cd_l1:.6f}"
+)
 
 
-def _echo(stage: str, metrics: dict, out: Path) -> None:
-    typer.echo(
-        f"{stage}: {metrics['num_meshes']} meshes, edge F1 {metrics['edge_f1']:.4f}, "
-        f"face F1 {metrics['face_f1']:.4f}, CD-L1 {metrics['cd_l1']:.6f} -> {out}"
-    )
+def _stage() -> ModuleType:
+    from lato2.tvae import stage
+
+    return stage
 
 
-def _train(*args: object) -> dict:
-    from lato2.tvae.stage import train_tvae
-
-    return train_tvae(*args)  # type: ignore[arg-type]
-
-
-def _eval(*args: object) -> dict:
-    from lato2.tvae.stage import eval_tvae
-
-    return eval_tvae(*args)  # type: ignore[arg-type]
-
-
-def train(
-    store: StoreOpt = Path("build/samples"),
-    out: OutDirOpt = Path("build/tvae"),
-    params: ParamsOpt = Path("params.yaml"),
-) -> None:
-    """Train the T-VAE (resumes from OUT/checkpoints/last); val scores to OUT/scores.json."""
-    train_stage("tvae", _echo, _train, store, out, params)
+train = train_command("tvae", "T-VAE", _echo, lambda *a: _stage().train_tvae(*a), __name__)
 
 
 def evaluate(
@@ -54,7 +40,17 @@ def evaluate(
 
     The model's own config sets the decoding (threshold, pair mode); PARAMS gives face
     recovery (topo), metrics.num_points and the seed of the surface samples."""
-    evaluate_metrics("tvae", _echo, _eval, checkpoint, store, out, params, split, latent_noise)
+    evaluate_metrics(
+        "tvae",
+        _echo,
+        lambda *a: _stage().eval_tvae(*a),
+        checkpoint,
+        store,
+        out,
+        params,
+        split,
+        latent_noise,
+    )
 
 
 def register(app: typer.Typer) -> None:

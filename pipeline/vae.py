@@ -13,6 +13,8 @@ import typer
 
 from pipeline.common import (
     STAGE_ERRORS,
+    ParamsOpt,
+    StoreOpt,
     params_or_exit,
     run_stage,
 )
@@ -23,6 +25,37 @@ MetricsOut = Annotated[Path, typer.Option("--out", help="metrics JSON file")]
 
 
 OutDirOpt = Annotated[Path, typer.Option("--out", help="output directory")]
+
+
+def echo_metrics(line: str) -> Echo:
+    """The echo of a family's commands: ``<stage>: <line> -> <out>``, ``line`` a format string
+    over the metrics (e.g. ``"{num_meshes} meshes, CD-L1 {cd_l1:.6f}"``)."""
+
+    def echo(stage: str, metrics: dict, out: Path) -> None:
+        typer.echo(f"{stage}: {line.format(**metrics)} -> {out}")
+
+    return echo
+
+
+def train_command(
+    family: str, model: str, echo: Echo, run: Callable[..., dict], module: str
+) -> Callable[..., None]:
+    """The ``train-<family>`` command (default OUT ``build/<family>``). ``module`` is the
+    family's command module: typer and tests/test_dvc_deps.py read the command's module, and
+    the stage import that ``run`` makes lies there."""
+
+    def train(
+        store: StoreOpt = Path("build/samples"),
+        out: OutDirOpt = Path(f"build/{family}"),
+        params: ParamsOpt = Path("params.yaml"),
+    ) -> None:
+        train_stage(family, echo, run, store, out, params)
+
+    train.__doc__ = (
+        f"Train the {model} (resumes from OUT/checkpoints/last); val scores to OUT/scores.json."
+    )
+    train.__module__ = module
+    return train
 
 
 def train_stage(
@@ -58,4 +91,11 @@ def evaluate_metrics(
     echo(stage, metrics, out)
 
 
-__all__ = ["MetricsOut", "OutDirOpt", "evaluate_metrics", "train_stage"]
+__all__ = [
+    "MetricsOut",
+    "OutDirOpt",
+    "echo_metrics",
+    "evaluate_metrics",
+    "train_command",
+    "train_stage",
+]

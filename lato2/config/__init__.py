@@ -25,6 +25,7 @@ from lato2.config.topo import TopoConfig
 from lato2.config.tvae import TVAEConfig
 from lato2.config.vflow import VFlowConfig
 from lato2.config.vvae import VVAEConfig
+from lato2.utils.textfile import parse_text
 
 
 class ParamsError(ValueError):
@@ -83,10 +84,7 @@ def load_params(path: str | Path = "params.yaml") -> Params:
     path = Path(path)
     if not path.exists():
         raise ParamsError(f"params file not found: {path}")
-    try:
-        data = yaml.safe_load(path.read_text())
-    except yaml.YAMLError as exc:
-        raise ParamsError(f"{path} is not valid YAML: {exc}") from None
+    data = parse_text(path, yaml.safe_load, yaml.YAMLError, ParamsError, "YAML")
     if data is not None and not isinstance(data, dict):
         raise ParamsError(f"{path}: top level must be a mapping")
     return parse_params(data, str(path))

@@ -121,17 +121,8 @@ class LatentStore(ShardedStore[_Shard]):
 
     def get(self, i: int, keys: Iterable[str] | None = None) -> dict[str, Any]:
         """Mesh ``i``; ``keys`` restricts the arrays read (of coords, feats, tfeats)."""
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"mesh {i} out of range for a latent store of {len(self)}")
-        i = i % len(self)
-        names = list(ARRAYS) if keys is None else list(keys)
-        unknown = set(names) - set(ARRAYS)
-        if unknown:
-            raise KeyError(f"unknown latent array(s) {sorted(unknown)}; have {list(ARRAYS)}")
-        entry = self._entries[i]
-        shard, j = self._shard(entry["shard"]), entry["local"]
-        out: dict[str, Any] = {"id": self.ids[i], "split": entry["split"]}
-        out["num_vertices"] = np.int64(entry["num_vertices"])
+        i, names, shard, j, out = self._locate(i, keys, ARRAYS, "latent store", "latent")
+        out["num_vertices"] = np.int64(self._entries[i]["num_vertices"])
         for name in names:
             off = shard.offsets[name]
             out[name] = shard.arrays[name][int(off[j]) : int(off[j + 1])]

@@ -5,7 +5,7 @@ one store object can be handed to DataLoader workers."""
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from pathlib import Path
 from typing import Any, Generic, TypeVar
 
@@ -42,6 +42,23 @@ class ShardedStore(Sequence[dict[str, Any]], Generic[S]):
 
     def split(self, i: int) -> str:
         return self._entries[i]["split"]
+
+    def _locate(
+        self, i: int, keys: Iterable[str] | None, arrays: Collection[str], kind: str, noun: str
+    ) -> tuple[int, list[str], S, int, dict[str, Any]]:
+        """What every ``get`` starts with: mesh ``i`` (negative from the end), the arrays to
+        read (``keys``, default all ``arrays``), its shard and row there, and the item's
+        ``id`` and ``split``. Errors name the store (``kind``) and its arrays (``noun``)."""
+        if not -len(self) <= i < len(self):
+            raise IndexError(f"mesh {i} out of range for a {kind} of {len(self)}")
+        i = i % len(self)
+        names = list(arrays) if keys is None else list(keys)
+        unknown = set(names) - set(arrays)
+        if unknown:
+            raise KeyError(f"unknown {noun} array(s) {sorted(unknown)}; have {list(arrays)}")
+        entry = self._entries[i]
+        shard, j = self._shard(entry["shard"]), entry["local"]
+        return i, names, shard, j, {"id": self.ids[i], "split": entry["split"]}
 
     def _shard(self, k: int) -> S:
         if os.getpid() != self._pid:  # forked: zarr handles from the parent are not reusable

@@ -74,16 +74,7 @@ class SampleStore(ShardedStore[_Shard]):
     ) -> dict[str, Any]:
         """Mesh ``i``; ``num_points`` keeps a random subset of the points (same ``seed``,
         same subset, in stored order); ``keys`` restricts the arrays read."""
-        if not -len(self) <= i < len(self):
-            raise IndexError(f"mesh {i} out of range for a store of {len(self)}")
-        i = i % len(self)
-        names = list(ARRAYS) if keys is None else list(keys)
-        unknown = set(names) - set(ARRAYS)
-        if unknown:
-            raise KeyError(f"unknown store array(s) {sorted(unknown)}; have {list(ARRAYS)}")
-        entry = self._entries[i]
-        shard, j = self._shard(entry["shard"]), entry["local"]
-        out: dict[str, Any] = {"id": self.ids[i], "split": entry["split"]}
+        i, names, shard, j, out = self._locate(i, keys, ARRAYS, "store", "store")
         vo = shard.offsets["vertices"]
         out["num_vertices"] = np.int64(vo[j + 1] - vo[j])
         pick = None

@@ -11,7 +11,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from lato2.nn.layers import attend, logit_scale_param, scaled_queries
+from lato2.nn.layers import attend, qk_layers, scaled_queries, split_heads
 from lato2.nn.masks import KeyPaddingMask
 
 
@@ -25,15 +25,11 @@ class CrossAttention(nn.Module):
         logit_scale: float | None = None,
     ) -> None:
         super().__init__()
-        if dim % heads:
-            raise ValueError(f"width {dim} is not divisible by heads {heads}")
-        self.heads, self.head_dim = heads, dim // heads
+        self.heads, self.head_dim = heads, split_heads(dim, heads)
         self.q = nn.Linear(dim, dim)
         self.kv = nn.Linear(context_dim or dim, 2 * dim)
         self.out = nn.Linear(dim, dim)
-        self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
-        self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
-        self.log_scale = logit_scale_param(heads, self.head_dim, qk_norm, logit_scale)
+        self.q_norm, self.k_norm, self.log_scale = qk_layers(dim, heads, qk_norm, logit_scale)
 
     def forward(
         self,

@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lato2.nn.cross import CrossAttention
-from lato2.nn.layers import MLP, Attention, Rope3D, RopeAngles
+from lato2.nn.layers import MLP, Attention, Rope3D, RopeAngles, zero_init
 from lato2.nn.masks import AttnMask, KeyPaddingMask
 
 
@@ -41,10 +41,8 @@ class FlowBlock(nn.Module):
         self.attn = Attention(dim, heads, qk_norm, logit_scale)
         self.cross = CrossAttention(dim, heads, context_dim, qk_norm, logit_scale)
         self.mlp = MLP(dim, int(dim * mlp_ratio))
-        self.ada = nn.Linear(cond_dim, 6 * dim)
-        for layer in (self.ada, self.cross.out):
-            nn.init.zeros_(layer.weight)
-            nn.init.zeros_(layer.bias)
+        self.ada = zero_init(nn.Linear(cond_dim, 6 * dim))
+        zero_init(self.cross.out)
 
     def forward(
         self,

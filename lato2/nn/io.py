@@ -27,6 +27,7 @@ from safetensors.torch import save_model as _st_save_model
 from torch import nn
 
 from lato2.utils.atomic import atomic_path, write_json
+from lato2.utils.textfile import parse_text
 
 FORMAT = 1
 _REGISTRY: dict[str, type[nn.Module]] = {}
@@ -188,10 +189,7 @@ def load_model(
     for p in (json_path, weights):
         if not p.is_file():
             raise ModelIOError(f"model file not found: {p}")
-    try:
-        doc = json.loads(json_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ModelIOError(f"{json_path} is not valid JSON: {exc}") from None
+    doc = parse_text(json_path, json.loads, json.JSONDecodeError, ModelIOError, "JSON")
     if doc.get("format") != FORMAT:
         raise ModelIOError(f"{json_path}: unsupported format {doc.get('format')!r}")
     model = build_model(doc)

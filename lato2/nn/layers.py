@@ -125,6 +125,33 @@ def logit_scale_param(
     return nn.Parameter(torch.full((heads,), math.log(scale / math.sqrt(head_dim))))
 
 
+def split_heads(dim: int, heads: int) -> int:
+    """The channels per head of a ``dim``-wide attention; a width heads cannot share is an
+    error at construction, not a reshape failure in the first forward."""
+    if dim % heads:
+        raise ValueError(f"width {dim} is not divisible by heads {heads}")
+    return dim // heads
+
+
+def qk_layers(
+    dim: int, heads: int, qk_norm: bool, logit_scale: float | None
+) -> tuple[nn.Module, nn.Module, nn.Parameter | None]:
+    """The per-head query and key norms (RMSNorm with ``qk_norm``, else identities) and the
+    `logit_scale_param` that self- and cross-attention apply alike."""
+    head_dim = split_heads(dim, heads)
+    q_norm = nn.RMSNorm(head_dim) if qk_norm else nn.Identity()
+    k_norm = nn.RMSNorm(head_dim) if qk_norm else nn.Identity()
+    return q_norm, k_norm, logit_scale_param(heads, head_dim, qk_norm, logit_scale)
+
+
+def zero_init(layer: nn.Linear) -> nn.Linear:
+    """``layer`` with weight and bias zeroed, in place: a residual branch or output head that
+    starts at exactly 0 (adaLN-Zero, the flows' velocity heads)."""
+    nn.init.zeros_(layer.weight)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
 def scaled_queries(q: Tensor, log_scale: nn.Parameter | None) -> Tensor:
     """``q [B,H,N,d]`` times each head's learned multiplier (unchanged without one)."""
     return q if log_scale is None else q * log_scale.exp().to(q.dtype)[:, None, None]
@@ -138,14 +165,10 @@ class Attention(nn.Module):
         self, dim: int, heads: int, qk_norm: bool = False, logit_scale: float | None = None
     ) -> None:
         super().__init__()
-        if dim % heads:
-            raise ValueError(f"width {dim} is not divisible by heads {heads}")
-        self.heads, self.head_dim = heads, dim // heads
+        self.heads, self.head_dim = heads, split_heads(dim, heads)
         self.qkv = nn.Linear(dim, 3 * dim)
         self.out = nn.Linear(dim, dim)
-        self.q_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
-        self.k_norm = nn.RMSNorm(self.head_dim) if qk_norm else nn.Identity()
-        self.log_scale = logit_scale_param(heads, self.head_dim, qk_norm, logit_scale)
+        self.q_norm, self.k_norm, self.log_scale = qk_layers(dim, heads, qk_norm, logit_scale)
 
     def forward(
         self,
@@ -193,9 +216,7 @@ class Block(nn.Module):
         self.mlp = MLP(dim, int(dim * mlp_ratio))
         self.ada: nn.Linear | None = None
         if cond_dim is not None:
-            self.ada = nn.Linear(cond_dim, 6 * dim)
-            nn.init.zeros_(self.ada.weight)
-            nn.init.zeros_(self.ada.bias)
+            self.ada = zero_init(nn.Linear(cond_dim, 6 * dim))
 
     def forward(
         self,

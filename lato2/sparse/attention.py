@@ -135,6 +135,12 @@ def window_partition(x: SparseTensor, window: int, shift: int = 0) -> tuple[Tens
     return x.cached(("window", window, shift), build)
 
 
+def check_heads(dim: int, num_heads: int) -> None:
+    """Heads split the channels evenly: a bad width fails at construction, not in a reshape."""
+    if dim % num_heads:
+        raise ValueError(f"dim {dim} is not divisible by num_heads {num_heads}")
+
+
 class SparseSelfAttention(nn.Module):
     """Multi-head self-attention within each sample (``window=None``) or within each
     (shifted) window of ``window``^3 voxels of each sample."""
@@ -149,8 +155,7 @@ class SparseSelfAttention(nn.Module):
         max_scores: int = DEFAULT_MAX_SCORES,
     ) -> None:
         super().__init__()
-        if dim % num_heads:
-            raise ValueError(f"dim {dim} is not divisible by num_heads {num_heads}")
+        check_heads(dim, num_heads)
         if window is not None and not 0 <= shift < window:
             raise ValueError(f"need 0 <= shift < window, got shift={shift}, window={window}")
         self.num_heads, self.window, self.shift, self.max_scores = (
@@ -187,8 +192,7 @@ class SparseCrossAttention(nn.Module):
         max_scores: int = DEFAULT_MAX_SCORES,
     ) -> None:
         super().__init__()
-        if dim % num_heads:
-            raise ValueError(f"dim {dim} is not divisible by num_heads {num_heads}")
+        check_heads(dim, num_heads)
         self.num_heads, self.max_scores = num_heads, max_scores
         self.q = nn.Linear(dim, dim, bias=qkv_bias)
         self.kv = nn.Linear(context_dim or dim, 2 * dim, bias=qkv_bias)

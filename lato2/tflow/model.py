@@ -32,7 +32,7 @@ from lato2.config.tflow import TFlowConfig
 from lato2.nn.cross import null_context
 from lato2.nn.flow_block import FlowBlock
 from lato2.nn.io import register_model
-from lato2.nn.layers import Rope3D
+from lato2.nn.layers import Rope3D, zero_init
 from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.timestep import TimestepEmbed
 from lato2.nn.token_share import token_mean
@@ -80,9 +80,7 @@ class TFlow(nn.Module):
             self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT, nf)
             self.evidence = PairPool(nf, c.width) if c.zt_readout else None
         else:
-            self.out = nn.Linear(c.width, c.latent_dim)
-            nn.init.zeros_(self.out.weight)
-            nn.init.zeros_(self.out.bias)
+            self.out = zero_init(nn.Linear(c.width, c.latent_dim))
 
     def forward(
         self,

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from lato2.config import Params
-from lato2.data.latents import open_latents
+from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore, open_store
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ANCHORS, evaluate_anchor
@@ -27,6 +27,7 @@ from lato2.tflow.evaluate import by_source, evaluate_meshes, split_by_size
 from lato2.tflow.loss import loss_fn
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
+from lato2.train.latent_stage import train_on_latents
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.tvae.evaluate import mean_scores
@@ -77,21 +78,14 @@ def train_tflow(
     params: Params,
 ) -> dict[str, Any]:
     """Train (or resume) the T-Flow on the train split's cached latents; val metrics."""
-    with torch_threads(params.tflow.num_threads):
-        return _train(latents_path, store_path, tvae_dir, out, params)
+    return train_on_latents(
+        latents_path, store_path, tvae_dir, out, params, TVAE, params.tflow.num_threads,
+        _check, _train,
+    )  # fmt: skip
 
 
-def _train(
-    latents_path: str | Path,
-    store_path: str | Path,
-    tvae_dir: str | Path,
-    out: str | Path,
-    params: Params,
-) -> dict[str, Any]:
-    cfg, out = params.tflow, Path(out)
-    store, latents = open_store(store_path), open_latents(latents_path)
-    tvae = load_checked(tvae_dir, TVAE)
-    _check(params, store, tvae)
+def _train(store: SampleStore, latents: LatentStore, tvae: TVAE, out: Path, params: Params) -> dict:
+    cfg = params.tflow
     val = store.split_indices("val")
     stats = LatentStats(latents.stats["tvae_mean"], latents.stats["tvae_std"])
     basis_fn = None

@@ -24,6 +24,23 @@ from lato2.topology.select import (
     usage,
 )
 
+# A face needs this share of corners to be wedges.
+MIN_WEDGE_FRACTION = 0.5
+# Cycles below this wedge share are tried only after the gap faces.
+SURE_WEDGE_FRACTION = 0.6
+# Re-rank passes with vertex normals taken from the faces found.
+REFINE_PASSES = 1
+# Below this share of quads the mesh is a triangle mesh: outlines stay holes.
+TRIANGLE_MESH_QUAD_SHARE = 0.05
+# Gap-tracing passes (sure orbits first, then the rest).
+GAP_PASSES = 6
+# Gap faces' RMS distance to their plane / RMS edge length.
+MAX_NGON_NONPLANARITY = 0.25
+# Shortest gap orbit (after the tri/quad selection) kept.
+MIN_GAP_SIDES = 3
+# A gap orbit whose normal meets its neighbours' below this cosine is a rim.
+GAP_FOLD_COS = -0.5
+
 
 def recover_candidates(
     vertices: np.ndarray,
@@ -60,38 +77,28 @@ def recover_candidates(
     key = np.unique(lo * len(strong.src) + hi)
     corners = np.stack([key // len(strong.src), key % len(strong.src)], 1)
     base = base_score(x, g, cands, slots)
-    sure = max(cfg.min_wedge_fraction, cfg.sure_wedge_fraction)
     chosen, rot = Candidates.from_blocks([]), None
-    for i in range(1 + cfg.refine_passes):
+    for i in range(1 + REFINE_PASSES):
         normal = corner_normals(chosen, x) if i else None
         rot = build_rotation(x, strong, corners, normal, rot)
         sc = score(g, rot, cands, slots, base)
-        chosen = orient(cands.subset(select(sc, g.num_edges, sure)), x)
-    tri_mesh = is_triangle_mesh(chosen, cfg.triangle_mesh_quad_share)
-    chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
-    if cfg.min_wedge_fraction < sure:
-        # the doubtful cycles come last: only where neither a sure cycle nor a gap face fits
-        late = select(sc, g.num_edges, cfg.min_wedge_fraction, sure, *usage(g, chosen))
-        if len(late):
-            chosen = orient(Candidates.concat([chosen, cands.subset(late)]), x)
-            chosen = fill_gaps(x, strong, chosen, max_face_sides, cfg)
+        chosen = orient(cands.subset(select(sc, g.num_edges, SURE_WEDGE_FRACTION)), x)
+    tri_mesh = is_triangle_mesh(chosen, TRIANGLE_MESH_QUAD_SHARE)
+    chosen = fill_gaps(x, strong, chosen, max_face_sides)
+    # the doubtful cycles come last: only where neither a sure cycle nor a gap face fits
+    late = select(sc, g.num_edges, MIN_WEDGE_FRACTION, SURE_WEDGE_FRACTION, *usage(g, chosen))
+    if len(late):
+        chosen = orient(Candidates.concat([chosen, cands.subset(late)]), x)
+        chosen = fill_gaps(x, strong, chosen, max_face_sides)
     return drop_holes(chosen, g.num_vertices) if tri_mesh else chosen
 
 
-def fill_gaps(
-    x: np.ndarray, g: Graph, chosen: Candidates, max_face_sides: int, cfg: TopoConfig
-) -> Candidates:
+def fill_gaps(x: np.ndarray, g: Graph, chosen: Candidates, max_face_sides: int) -> Candidates:
     """Add the gap orbits (``free_orbits``): the sure ones first, pass after pass, since each
     face added removes gaps and so makes more vertices single-gap; then the rest at once."""
-    for _ in range(cfg.gap_passes):
+    for _ in range(GAP_PASSES):
         more, sure = free_orbits(
-            x,
-            g,
-            chosen,
-            max_face_sides,
-            cfg.max_ngon_nonplanarity,
-            cfg.min_gap_sides,
-            cfg.gap_fold_cos,
+            x, g, chosen, max_face_sides, MAX_NGON_NONPLANARITY, MIN_GAP_SIDES, GAP_FOLD_COS
         )
         if not len(more):
             break
@@ -112,7 +119,7 @@ def recover_faces(
     1. Candidates: 3-cycles (not the outline of a flattened fan) and chordless 4-cycles.
     2. Each scores by its share of corners that are wedges of a rotation system (+ edge
        probability, planarity); greedy selection keeps an edge in at most two faces and a
-       wedge in at most one. Cycles with few wedge corners (``cfg.sure_wedge_fraction``)
+       wedge in at most one. Cycles with few wedge corners (``SURE_WEDGE_FRACTION``)
        wait until step 4.
     3. Gap faces: the free half-edges the wound faces leave close into orbits (``ngons``);
        simple, near-planar ones up to ``max_face_sides`` that do not fold over their

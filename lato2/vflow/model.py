@@ -22,7 +22,7 @@ from lato2.config.vflow import VFlowConfig
 from lato2.nn.cross import null_context
 from lato2.nn.flow_block import FlowBlock
 from lato2.nn.io import register_model
-from lato2.nn.layers import Rope3D
+from lato2.nn.layers import Rope3D, zero_init
 from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.posenc import sincos_3d
 from lato2.nn.timestep import TimestepEmbed
@@ -55,9 +55,7 @@ class VFlow(nn.Module):
             FlowBlock(c.width, c.heads, c.width, c.width, c.mlp_ratio, c.qk_norm, c.qk_logit_scale)
             for _ in range(c.depth)
         )
-        self.out = nn.Linear(c.width, c.latent_channels)
-        nn.init.zeros_(self.out.weight)
-        nn.init.zeros_(self.out.bias)
+        self.out = zero_init(nn.Linear(c.width, c.latent_channels))
 
     def forward(
         self,

@@ -17,13 +17,12 @@ from typing import Any
 
 from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
-from lato2.data.latents import open_latents
-from lato2.data.store import SampleStore, open_store
-from lato2.nn.io import load_checked
+from lato2.data.latents import LatentStore
+from lato2.data.store import SampleStore
+from lato2.train.latent_stage import train_on_latents
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.utils.scores_file import write_scores
-from lato2.utils.threads import torch_threads
 from lato2.vflow.data import VFlowDataset, collate_vflow
 from lato2.vflow.evaluate import evaluate_meshes, mean_scores, reference_scores
 from lato2.vflow.loss import loss_fn
@@ -63,21 +62,14 @@ def train_vflow(
     params: Params,
 ) -> dict[str, Any]:
     """Train (or resume) the V-Flow on the train split's cached latents; val metrics."""
-    with torch_threads(params.vflow.num_threads):
-        return _train(latents_path, store_path, vvae_dir, out, params)
+    return train_on_latents(
+        latents_path, store_path, vvae_dir, out, params, VVAE, params.vflow.num_threads,
+        check_models, _train,
+    )  # fmt: skip
 
 
-def _train(
-    latents_path: str | Path,
-    store_path: str | Path,
-    vvae_dir: str | Path,
-    out: str | Path,
-    params: Params,
-) -> dict[str, Any]:
-    cfg, out = params.vflow, Path(out)
-    store, latents = open_store(store_path), open_latents(latents_path)
-    vvae = load_checked(vvae_dir, VVAE)
-    check_models(params, store, vvae)
+def _train(store: SampleStore, latents: LatentStore, vvae: VVAE, out: Path, params: Params) -> dict:
+    cfg = params.vflow
     data = VFlowDataset(store, latents, cfg.max_cells, params.data.use_synthetic)
     log.info("train-vflow: %d meshes (%d above max_cells)", len(data), data.skipped)
     stats = LatentStats(latents.stats["vvae_mean"], latents.stats["vvae_std"])
