@@ -345,6 +345,7 @@ generate:
     drop_self_intersecting: true  # drop the generated faces that cut another, then close
     regrow_rounds: 3  # drop the faces that block a hole's fill, close again
     centre_fill: true  # then a fan from a new centre vertex closes each hole left, if it cuts nothing
+    open_rim_share: 0.5  # a loop with this share of its vertices on the condition's boundary stays open (0 = off)
     refill_plain: false  # needs parts: generation has none (editing's is true)
     bridge: false  # needs parts, as refill_plain
   # min_normal_agreement > 0 first drops the faces that lean off the condition's surface
@@ -359,6 +360,7 @@ edit:
   radius_scale: 2.0
   rings: 1
   rim_gap: 0.25  # facing rims (open loops within 0.25 x the smaller one's size) join the junction
+  in_place_keep: true  # in place (--align none / auto): keep every input face, add bridges only
   drop_repeated_faces: true  # stitching drops polygons that repeat another's corners
   hold_together: retry  # off | retry | always: keep junction faces that hold an input's pieces on
   reattach: join  # off | join | fits: put back dropped input faces that reconnect a piece
@@ -371,6 +373,7 @@ edit:
     drop_self_intersecting: true  # the regenerated faces only; input faces are kept
     regrow_rounds: 3  # drop the regenerated faces that block a hole's fill, close again
     centre_fill: true  # last, a fan from a new centre vertex closes each hole left, if it cuts nothing
+    open_rim_share: 0.5  # generation only (editing has no condition boundary: does nothing here)
     refill_plain: true  # each closing ends with a plain fill of the loops still open
     bridge: false  # join the loops of two inputs into one band before filling
   drop_islands: true  # drop regenerated patches that touch no input face

@@ -21,7 +21,14 @@ def _echo(stage: str, r: dict, out: Path) -> None:
 def stitch(
     meshes: Annotated[list[Path], typer.Argument(help="two or more mesh files")],
     out: OutOpt,
-    align: Annotated[str, typer.Option("--align", help="bbox (side by side) or none")] = "bbox",
+    align: Annotated[
+        str,
+        typer.Option(
+            "--align",
+            help="auto (in place when the inputs touch or their rims face each other, else "
+            "bbox), bbox (side by side) or none (in place)",
+        ),
+    ] = "auto",
     keep_internal: Annotated[
         bool, typer.Option("--keep-internal", help="keep every input face; add bridges only")
     ] = False,

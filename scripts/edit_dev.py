@@ -9,7 +9,11 @@ do not hold, one connected component, at most --max-vertices; each normalised to
   the halves' boundary edges (the same set whatever the junction rule). Reported: the
   components holding a seam vertex (target 1), the boundary edges at the seam (both ends
   seam vertices) against the halves' boundary edges, self-intersecting faces (of the halves
-  also with their repeated faces dropped, as the stitch drops them).
+  also with their repeated faces dropped, as the stitch drops them). What a user sees of the
+  result: its non-manifold edges (edges of more than two faces), its face-connected
+  components (faces joined through shared edges) against the whole mesh's, and (``rejoin``)
+  the share of the halves' faces further than 10% of the diagonal from the cut that it
+  keeps exactly (compared by corner positions, as indices change).
 - Part transformation: the vertices above the 70th percentile of x, rotated 30 degrees
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
   and the share of faces outside the transition region kept verbatim.
@@ -66,6 +70,43 @@ def half(mesh: PolyMesh, left: bool) -> PolyMesh:
     return PolyMesh.from_polygons(mesh.vertices[used], [remap[p] for p in polys])
 
 
+def non_manifold_edges(mesh: PolyMesh) -> int:
+    """Edges of more than two polygons."""
+    _, counts = np.unique(np.sort(mesh.half_edges(), axis=1), axis=0, return_counts=True)
+    return int((counts > 2).sum())
+
+
+def edge_components(mesh: PolyMesh) -> int:
+    """Components of polygons joined through shared edges (a bow-tie vertex joins nothing:
+    the writer splits it)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if not mesh.num_faces:
+        return 0
+    he = np.sort(mesh.half_edges(), axis=1)
+    face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
+    edge = np.unique(he, axis=0, return_inverse=True)[1].reshape(-1) + mesh.num_faces
+    n = int(edge.max()) + 1
+    g = coo_matrix((np.ones(len(face)), (face, edge)), shape=(n, n))
+    return len(np.unique(connected_components(g, directed=False)[1][: mesh.num_faces]))
+
+
+def _corner_keys(mesh: PolyMesh) -> list[tuple]:
+    return [tuple(sorted(map(tuple, mesh.vertices[p].tolist()))) for p in mesh.polygons()]
+
+
+def far_kept(a: PolyMesh, b: PolyMesh, result: PolyMesh, diag: float) -> float:
+    """The share of the halves' faces further than 10% of ``diag`` from the cut (x = 0,
+    the face's nearest corner) that ``result`` has exactly (by corner positions)."""
+    have = set(_corner_keys(result))
+    far = []
+    for h in (a, b):
+        d = np.minimum.reduceat(np.abs(h.vertices[h.face_index, 0]), h.face_offsets[:-1])
+        far += [k for k, f in zip(_corner_keys(h), d > 0.1 * diag, strict=True) if f]
+    return sum(k in have for k in far) / max(len(far), 1)
+
+
 def stitch_row(
     a: PolyMesh,
     b: PolyMesh,
@@ -74,7 +115,10 @@ def stitch_row(
     radius: float | None,
     rings: int | None,
     align: str = "none",
+    whole: PolyMesh | None = None,
 ) -> tuple[dict, Edit]:
+    """The row of one stitch; ``whole``: the mesh the halves were cut from (``rejoin``),
+    for the components and the far faces kept."""
     edit = stitch([a, b], models, params, align=align, radius_scale=radius, rings=rings)
     cut_a, cut_b = boundary_edges(a), boundary_edges(b)
     near = edit.junction.copy()  # the seam: junction vertices and the cut's boundary vertices
@@ -85,7 +129,7 @@ def stitch_row(
     naive_union = PolyMesh.from_polygons(
         edit.mesh.vertices, [*a.polygons(), *[p + a.num_vertices for p in b.polygons()]]
     )
-    return {
+    row = {
         "seam_components": components_touching(edit.mesh, near),
         "seam_boundary_edges": len(seam),
         "cut_boundary_edges": cut,
@@ -98,7 +142,14 @@ def stitch_row(
         "self_intersecting_halves_unique": self_intersecting_faces(
             naive_union.without_repeated_faces()[0]
         ),
-    }, edit
+        "non_manifold_edges": non_manifold_edges(edit.mesh),
+        "components": edge_components(edit.mesh),
+    }
+    if whole is not None:
+        diag = float(np.linalg.norm(np.ptp(whole.vertices, axis=0)))
+        row["whole_components"] = edge_components(whole)
+        row["far_faces_kept"] = far_kept(a, b, edit.mesh, diag)
+    return row, edit
 
 
 def main() -> None:
@@ -146,7 +197,7 @@ def main() -> None:
         for mode, right in (("rejoin", m), ("swap", other)):
             r, edit = stitch_row(
                 half(m, True), half(right, False), models, params, args.radius, args.rings,
-                args.align,
+                args.align, m if mode == "rejoin" else None,
             )  # fmt: skip
             rows["stitch"].append({"mesh": name, "mode": mode, **r})
             pct = 100 * r["seam_boundary_edges"] / max(r["cut_boundary_edges"], 1)

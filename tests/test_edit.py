@@ -304,7 +304,12 @@ def test_stitching_holds_an_input_together_where_the_junction_would_cut_it(
     b = _strip(2, y0=1.6).with_vertices(_strip(2, y0=1.6).vertices + [5.0, 0.0, 0.0])
     n = a.num_vertices
     runs = {
-        hold: stitch([a, b], models, _with_edit(hold_together=hold, rings=0), align="none")
+        hold: stitch(
+            [a, b],
+            models,
+            _with_edit(hold_together=hold, rings=0, in_place_keep=False),
+            align="none",
+        )
         for hold in ("off", "always", "retry")
     }
     for hold, want in (("off", 2), ("always", 1)):  # a's own faces: cut in two unless held
@@ -332,3 +337,95 @@ def test_stitching_drops_and_counts_repeated_faces(models: Models) -> None:
     assert out.repeated == 4 and out.mesh.num_faces == 8 and not out.new.any()
     kept = stitch([doubled, far], models, _with_edit(drop_repeated_faces=False), align="none")
     assert kept.repeated == 0 and kept.mesh.num_faces == 12
+
+
+def _cut(mesh: PolyMesh, axis: int) -> tuple[PolyMesh, PolyMesh, float]:
+    """The faces wholly below / at or above the median height (the straddling ones dropped,
+    a gap of one face), each half's vertices compacted, and the cut height."""
+    h = mesh.vertices[:, axis]
+    med = float(np.median(h))
+    halves = []
+    for below in (True, False):
+        side = (h < med) if below else (h >= med)
+        keep = np.minimum.reduceat(side[mesh.face_index].astype(int), mesh.face_offsets[:-1]) > 0
+        polys = [p for p, k in zip(mesh.polygons(), keep, strict=True) if k]
+        used = np.unique(np.concatenate(polys))
+        remap = np.full(mesh.num_vertices, -1)
+        remap[used] = np.arange(used.size)
+        halves.append(PolyMesh.from_polygons(mesh.vertices[used], [remap[p] for p in polys]))
+    return halves[0], halves[1], med
+
+
+def _corner_keys(mesh: PolyMesh, faces: np.ndarray | None = None) -> list[tuple]:
+    polys = mesh.polygons()
+    pick = range(len(polys)) if faces is None else np.flatnonzero(faces)
+    return [tuple(sorted(map(tuple, mesh.vertices[polys[k]].tolist()))) for k in pick]
+
+
+def _edge_components(mesh: PolyMesh) -> int:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    he = np.sort(mesh.half_edges(), axis=1)
+    face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
+    edge = np.unique(he, axis=0, return_inverse=True)[1].reshape(-1) + mesh.num_faces
+    n = int(edge.max()) + 1
+    g = coo_matrix((np.ones(len(face)), (face, edge)), shape=(n, n))
+    return len(np.unique(connected_components(g, directed=False)[1][: mesh.num_faces]))
+
+
+@pytest.mark.parametrize("shape", ["sphere", "torus"])
+def test_an_in_place_rejoin_keeps_the_far_faces_exactly(
+    shape: str, models: Models, tmp_path: Path
+) -> None:
+    """A mesh cut at its median height, the halves stitched back with the default
+    (``auto``, which finds them in place) and with ``none``: every face further than 10%
+    of the diagonal from the cut comes back exactly (by corner positions, the indices
+    change), wound as before; no edge of more than two faces, in memory or as written; no
+    more edge-connected components than the whole mesh had."""
+    from lato2.edit.io import save_marked
+    from lato2.edit.stitch import resolve_align
+    from lato2.synth.primitives import torus, uv_sphere
+
+    whole = normalize(uv_sphere(16, 8) if shape == "sphere" else torus(16, 8))
+    whole = whole.with_vertices(np.round(whole.vertices, 9) + 0.0)  # the equator at 0, not 1e-17
+    axis = 2 if shape == "sphere" else 1  # the torus: across its ring (its tube is thin in z)
+    a, b, med = _cut(whole, axis)
+    params = parse_params(PARAMS)
+    assert resolve_align([a, b], "auto", params) == "none"
+    diag = float(np.linalg.norm(np.ptp(whole.vertices, axis=0)))
+    far = []
+    for h in (a, b):
+        d = np.abs(h.vertices[h.face_index, axis] - med)
+        d = np.minimum.reduceat(d, h.face_offsets[:-1])
+        far += _corner_keys(h, d > 0.1 * diag)
+    assert far
+    for align in ("auto", "none"):
+        out = stitch([a, b], models, params, align=align)
+        have = set(_corner_keys(out.mesh))
+        assert all(k in have for k in far)
+        _, counts = np.unique(np.sort(out.mesh.half_edges(), axis=1), axis=0, return_counts=True)
+        assert (counts <= 2).all()
+        assert _edge_components(out.mesh) <= _edge_components(whole)
+        rep = save_marked(tmp_path / "s.obj", out.mesh, out.new)
+        assert rep["repaired"]["removed_faces"] == rep["repaired"]["flipped_faces"] == 0
+        back = load_obj(tmp_path / "s.obj")
+        assert set(_corner_keys(back)) >= set(far)  # the file's coordinates: exact too
+        assert quality_report(back.welded())["non_manifold_edges"] == 0
+        # kept faces verbatim, in their order and winding, before the new ones
+        n = a.num_vertices
+        want = [*a.polygons(), *(p + n for p in b.polygons())]
+        got = [p for p, new in zip(out.mesh.polygons(), out.new, strict=True) if not new]
+        assert [p.tolist() for p in got] == [p.tolist() for p in want]
+
+
+def test_auto_lays_inputs_apart_side_by_side(models: Models) -> None:
+    from lato2.edit.stitch import resolve_align
+
+    mesh = normalize(load_obj(FISH))
+    far = mesh.with_vertices(mesh.vertices + [3.0, 0.0, 0.0])
+    params = parse_params(PARAMS)
+    assert resolve_align([mesh, far], "auto", params) == "bbox"
+    assert resolve_align([mesh, far], "none", params) == "none"
+    with pytest.raises(ValueError):
+        resolve_align([mesh, far], "sideways", params)

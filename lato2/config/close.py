@@ -37,6 +37,12 @@ class CloseConfig(Section):
     # the fan cuts nothing (lato2.topology.fans: the holes whose every triangulation needs
     # an existing edge; adds a vertex per closed hole)
     centre_fill: bool = True
+    # a loop with at least this share of its vertices on the condition's own boundary
+    # (estimated from its points: lato2.topology.point_boundary) is an open sheet's rim, not
+    # a hole, and stays open (no fill, no regrow, no centre fan), so an open surface does
+    # not come out as a closed shell; only generation knows a condition (editing passes no
+    # boundary, so there it does nothing); 0 = off (every loop is a hole)
+    open_rim_share: float = Field(0.5, ge=0.0, le=1.0)
     # The two rules below need parts (a label per vertex: editing's inputs, or moved and
     # unmoved vertices); generation closes one surface without parts, where they do nothing.
     # Each closing ends with a plain fill (no preference across parts, no quads) of the

@@ -19,6 +19,11 @@ class EditConfig(Section):
     # rim's diameter of each other join the junction too (lato2.edit.region.facing_rims;
     # 0 = off)
     rim_gap: float = Field(0.25, ge=0)
+    # inputs stitched where they are (--align none, or auto when they touch or their rims
+    # face each other) keep every input face, and only faces that bridge two inputs are
+    # added (as --keep-internal), and the closing bridges two inputs' loops (close.bridge on):
+    # far faces stay exactly as they were, the halves in one piece (lato2.edit.stitch)
+    in_place_keep: bool = True
     # stitching drops the input polygons that repeat another's corners (double-sided
     # sheets), whose rims would otherwise not read as open (PolyMesh.without_repeated_faces)
     drop_repeated_faces: bool = True

@@ -2,7 +2,9 @@
 (kept here, not in `lato2.mesh`, so that editing changes no code the data stages depend on).
 
 OBJ: the kept faces in face group ``kept``, the regenerated ones in ``new`` (polygons kept,
-`format_obj`'s bytes otherwise). PLY / GLB (fan triangles, as `save_mesh`): new faces red
+`format_obj`'s bytes otherwise, but each coordinate written as Python's shortest repr that
+reads back as the same float64: ``%.9g`` moves a float64 input's vertices, and the faces an
+edit keeps should come back exactly where they were). PLY / GLB (fan triangles, as `save_mesh`): new faces red
 (RGBA `NEW_COLOUR`), kept ones grey.
 """
 
@@ -30,6 +32,11 @@ def grouped_obj(mesh: PolyMesh, new: np.ndarray) -> str:
     if new.size and (np.diff(new.astype(int)) < 0).any():
         raise ValueError("new faces must follow the kept ones")
     lines = format_obj(mesh).splitlines()
+    exact = [f"v {x!r} {y!r} {z!r}" for x, y, z in np.asarray(mesh.vertices, np.float64).tolist()]
+    at = [k for k, line in enumerate(lines) if line.startswith("v ")]
+    if len(at) == len(exact):
+        for k, line in zip(at, exact, strict=True):
+            lines[k] = line
     first = next((k for k, line in enumerate(lines) if line.startswith("f ")), len(lines))
     n_kept = int((~new).sum())
     groups = [(first + n_kept, "g new")] if new.any() else []

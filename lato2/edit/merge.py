@@ -12,8 +12,11 @@ new: the T-Flow's faces alone are too sparse at CPU scale to close a seam. With
 ``edit.close.centre_fill``, a hole that is still open gets a fan from a new vertex at its
 centroid (`lato2.topology.fans`), the only vertices an edit adds (numbered after the
 inputs'). What stays here is what only editing needs: the junction's candidate faces
-(`add_faces`), islands (`attached`), reattached input faces (`reattach`) and the second
-closing they call for (`reclose`).
+(`add_faces`), islands (`attached`), reattached input faces (`reattach`), the second
+closing they call for (`reclose`) and, last, the new faces made edge-manifold against the
+kept ones (`seam_manifold`), so that the writer's repair (`lato2.mesh.manifold`, which
+also removes faces, splits bow-tie vertices into copies and reverses faces) finds nothing
+to change in the kept faces.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from lato2.config import Params
 from lato2.config.close import CloseConfig
 from lato2.edit.quality import face_components, vertex_components
 from lato2.mesh.intersect import self_intersecting_mask
+from lato2.mesh.manifold import chained_pairs, corner_fans, edge_groups
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 from lato2.nn.io import load_checked
@@ -160,6 +164,107 @@ def reclose(
     return new, [p for p in faces if tuple(p.tolist()) in was_fill] + more
 
 
+def seam_manifold(
+    n: int, kept: list[np.ndarray], new: list[np.ndarray], rounds: int = 8
+) -> tuple[np.ndarray, list[np.ndarray]]:
+    """``(keep [len(new)] bool, new polygons oriented)``: the ``new`` faces that may join the
+    ``kept`` ones (which never change) without breaking the manifold, each wound as its kept
+    neighbours.
+
+    1. A new face with a repeated corner, or with an edge that already has two faces
+       (kept ones first, then the new ones in order), goes.
+    2. A vertex whose faces form more than one fan (joined through shared edges) keeps the
+       fans that hold a kept face (or, with none, its first fan); the new faces of its other
+       fans go. Repeated: each drop can leave a bow-tie elsewhere.
+    3. Orientation, breadth-first from the kept faces across edges of two faces: a new face
+       traverses each such edge against its neighbour (reversed keeping its first corner).
+
+    Why: the writer makes every mesh edge-manifold, and it splits a bow-tie vertex into
+    copies at one position: the regenerated band then hangs on by corners only (one more
+    component per fan; a reader that welds the copies sees non-manifold edges again), and
+    its orientation pass reverses whichever side is smaller, kept faces included."""
+    new = [np.asarray(p, np.int64) for p in new]
+    keep = np.array([len(np.unique(p)) == len(p) >= 3 for p in new], bool)
+    if not keep.any():
+        return keep, new
+    keys, counts = np.unique(polygon_edge_keys(kept, n) if kept else [], return_counts=True)
+    used = dict(zip(keys.astype(np.int64).tolist(), counts.tolist(), strict=True))
+    for k, p in enumerate(new):
+        if not keep[k]:
+            continue
+        ek = polygon_edge_keys([p], n).tolist()
+        if any(used.get(e, 0) >= 2 for e in ek):
+            keep[k] = False
+            continue
+        for e in ek:
+            used[e] = used.get(e, 0) + 1
+    nk = len(kept)
+    for _ in range(rounds):
+        idx = np.flatnonzero(keep)
+        mesh = PolyMesh.from_polygons(np.zeros((n, 3)), [*kept, *(new[k] for k in idx)])
+        if not mesh.num_faces:
+            break
+        label = corner_fans(mesh, chained_pairs(*edge_groups(mesh)))
+        face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
+        fi = mesh.face_index
+        has_kept = np.zeros(int(label.max()) + 1, bool)
+        has_kept[label[face < nk]] = True
+        first = np.full(len(has_kept), fi.size)
+        np.minimum.at(first, label, np.arange(fi.size))
+        vert = np.zeros(len(has_kept), np.int64)
+        vert[label] = fi
+        # per vertex: the fans it keeps: those with a kept face, else its first fan
+        any_kept = np.zeros(n, bool)
+        any_kept[vert[has_kept]] = True
+        lead = np.full(n, fi.size)
+        np.minimum.at(lead, vert, first)
+        stay = has_kept | (~any_kept[vert] & (first == lead[vert]))
+        bad = np.unique(face[~stay[label]])
+        bad = bad[bad >= nk] - nk
+        if not len(bad):
+            break
+        keep[idx[bad]] = False
+    return keep, _orient_new(n, kept, new, keep)
+
+
+def _orient_new(
+    n: int, kept: list[np.ndarray], new: list[np.ndarray], keep: np.ndarray
+) -> list[np.ndarray]:
+    """`seam_manifold`'s rule 3 (the dropped faces as they are)."""
+    faces = [*kept, *new]
+    alive = np.r_[np.ones(len(kept), bool), keep]
+    by_edge: dict[int, list[int]] = {}
+    for f, p in enumerate(faces):
+        if alive[f]:
+            for e in polygon_edge_keys([p], n).tolist():
+                by_edge.setdefault(e, []).append(f)
+    out = list(faces)
+
+    def directed(p: np.ndarray) -> set[tuple[int, int]]:
+        return set(zip(p.tolist(), np.roll(p, -1).tolist(), strict=True))
+
+    done = np.zeros(len(faces), bool)
+    done[: len(kept)] = True
+    frontier = list(range(len(kept)))
+    while frontier:
+        nxt = []
+        for f in frontier:
+            mine = directed(out[f])
+            for e in polygon_edge_keys([out[f]], n).tolist():
+                pair = by_edge.get(e, [])
+                if len(pair) != 2:
+                    continue
+                g = pair[0] if pair[1] == f else pair[1]
+                if done[g]:
+                    continue
+                done[g] = True
+                if directed(out[g]) & mine:  # both traverse the edge one way: reverse g
+                    out[g] = np.concatenate([out[g][:1], out[g][:0:-1]])
+                nxt.append(g)
+        frontier = nxt
+    return out[len(kept) :]
+
+
 def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
@@ -213,6 +318,10 @@ def regenerate(
         extra, fans = centre_fans(v, [*kept, *new, *fill], junction, close.max_hole_edges)
         v, fill = np.r_[v, extra], [*fill, *fans]
         junction = np.r_[junction, np.ones(len(extra), bool)]
+    ok, both = seam_manifold(len(v), kept, [*new, *fill])
+    m = len(new)
+    new = [p for p, a in zip(both[:m], ok[:m], strict=True) if a]
+    fill = [p for p, a in zip(both[m:], ok[m:], strict=True) if a]
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]

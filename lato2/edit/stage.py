@@ -85,7 +85,7 @@ def stitch_files(
     tflow_dir: str | Path,
     tvae_dir: str | Path,
     params: Params,
-    align: str = "bbox",
+    align: str = "auto",
     keep_internal: bool = False,
     steps: int | None = None,
     seed: int | None = None,

@@ -1,4 +1,14 @@
-"""Mesh stitching: the union of several meshes, re-connected where they meet."""
+"""Mesh stitching: the union of several meshes, re-connected where they meet.
+
+Placement (``align``): ``none`` takes the inputs where they are; ``bbox`` lays them side by
+side; ``auto`` (the default) keeps them in place when they touch or their rims face each
+other (`in_place`), side by side otherwise. Inputs stitched in place keep every face they
+have (``edit.in_place_keep``): only faces that bridge two inputs are added, and the closing
+joins two inputs' loops into one band before it fills (``close.bridge``), so a mesh cut in
+two and stitched back keeps every face away from the cut exactly, in one piece. Last, the new faces are
+made edge-manifold against the kept ones (`merge.seam_manifold`: no new face on an edge of
+two faces, none that makes a bow-tie, each oriented as its kept neighbours), so that the
+writer's repair leaves the kept faces alone."""
 
 from __future__ import annotations
 
@@ -21,15 +31,34 @@ from lato2.edit.region import (
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
 
-ALIGNS = ("none", "bbox")
+ALIGNS = ("auto", "none", "bbox")
+
+
+def in_place(meshes: Sequence[PolyMesh], rim_gap: float, radius_scale: float) -> bool:
+    """``auto``'s test: do the inputs, as given, touch (a vertex within ``radius_scale`` x
+    the union's median edge of another input's) or have rims that face each other
+    (`facing_rims`)? Both are the junction rule's seeds (`stitch_junction`, no rings)."""
+    union, part = concat(list(meshes))
+    rims = facing_rims(union.vertices, union.polygons(), part, rim_gap)
+    return bool(stitch_junction(union.vertices, part, union.edges(), radius_scale, 0, rims).any())
+
+
+def resolve_align(meshes: Sequence[PolyMesh], align: str, params: Params) -> str:
+    """``none`` or ``bbox``: ``auto`` resolved by `in_place`."""
+    if align not in ALIGNS:
+        raise ValueError(f"--align must be one of {', '.join(ALIGNS)}, got {align!r}")
+    if align != "auto":
+        return align
+    cfg = params.edit
+    return "none" if in_place(meshes, cfg.rim_gap, cfg.radius_scale) else "bbox"
 
 
 def align_meshes(meshes: Sequence[PolyMesh], align: str) -> list[PolyMesh]:
-    """``none``: as given. ``bbox``: each scaled by its own bounding box to unit size and laid
+    """``none`` (or ``auto``, resolved by the caller): as given. ``bbox``: each scaled by its own bounding box to unit size and laid
     along +x, each box touching the previous one (so the parts meet at a face of the box)."""
     if align not in ALIGNS:
         raise ValueError(f"--align must be one of {', '.join(ALIGNS)}, got {align!r}")
-    if align == "none":
+    if align in ("none", "auto"):
         return list(meshes)
     out, x = [], 0.0
     for k, m in enumerate(meshes):
@@ -45,7 +74,7 @@ def stitch(
     meshes: Sequence[PolyMesh],
     models: Models,
     params: Params,
-    align: str = "none",
+    align: str = "auto",
     keep_internal: bool = False,
     steps: int | None = None,
     seed: int | None = None,
@@ -54,8 +83,9 @@ def stitch(
 ) -> Edit:
     """Stitch ``meshes`` (`region.stitch_junction` decides the junction; ``radius_scale``
     and ``rings`` default to ``params.edit``'s). By default the faces touching the junction
-    are regenerated; ``keep_internal`` keeps every input face and adds only the new faces
-    that bridge two inputs.
+    are regenerated; ``keep_internal`` (and, with ``edit.in_place_keep``, any stitch in
+    place: ``align`` ``none``, or ``auto`` resolved to it) keeps every input face and adds
+    only the new faces that bridge two inputs.
 
     With ``edit.hold_together: retry``, a stitch that leaves more than one component at the
     junction (a thin part of an input whose only faces to the rest were regenerated, and
@@ -68,6 +98,13 @@ def stitch(
     rings = cfg.rings if rings is None else rings
     if len(meshes) < 2:
         raise ValueError("stitch needs at least two meshes")
+    align = resolve_align(meshes, align, params)
+    if align == "none" and cfg.in_place_keep:
+        keep_internal = True  # and the closing bridges two inputs' loops: capping each
+        # half's rim on its own closes the seam but leaves the halves apart
+        close = cfg.close.model_copy(update={"bridge": True})
+        params = params.model_copy(update={"edit": cfg.model_copy(update={"close": close})})
+        cfg = params.edit
     union, part = concat(align_meshes(meshes, align))
     repeated = 0
     if cfg.drop_repeated_faces:

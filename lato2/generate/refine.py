@@ -27,7 +27,10 @@ param:
   ``close.regrow_rounds`` times the faces that block a hole's fill dropped and the hole
   closed again); ``close.centre_fill`` closes what is still open with a fan from a new
   centre vertex (`lato2.topology.fans`); then triangle pairs are flipped toward the
-  condition's normals (``normal_flip_passes``, `lato2.topology.flips`).
+  condition's normals (``normal_flip_passes``, `lato2.topology.flips`). A loop that runs
+  along the condition's own boundary (``close.open_rim_share`` of its vertices near a point
+  whose neighbourhood is a half-disc: `sheet_rim`, `lato2.topology.point_boundary`) is an
+  open sheet's rim, and none of these fill it: an open surface stays open.
 
 `refine_vertices` and `close_surface` apply them as the params say; the monolithic and the
 part-wise pipeline both call them.
@@ -41,8 +44,10 @@ from scipy.spatial import cKDTree
 
 from lato2.config.generate import GenerateConfig
 from lato2.mesh.polymesh import PolyMesh
+from lato2.topology.close import half_edges
 from lato2.topology.fans import centre_fans
 from lato2.topology.flips import agreement_at, normal_flips
+from lato2.topology.point_boundary import boundary_points, near_points
 from lato2.topology.repair import repair
 from lato2.vflow.condition import farthest_points
 
@@ -211,6 +216,26 @@ def refine_vertices(
     )  # fmt: skip
 
 
+def sheet_rim(
+    vertices: np.ndarray,
+    polygons: list[np.ndarray],
+    points: np.ndarray,
+    normals: np.ndarray | None,
+) -> np.ndarray | None:
+    """``[V]`` bool: the ``vertices`` on the condition's own boundary, i.e. within the mesh's
+    median edge length of a condition point whose neighbourhood is a half-disc
+    (`boundary_points`, vetoed by the given oriented ``normals`` on thin parts); None when
+    the condition has no boundary (a closed surface), which leaves the closing as it was.
+    A generated sheet's outer vertices lie up to about one edge inside the condition's rim,
+    hence the tolerance; a hole inside the sheet lies farther from it."""
+    flags = boundary_points(points, normals)
+    if not flags.any() or not polygons:
+        return None
+    he = half_edges(polygons)
+    tol = float(np.median(np.linalg.norm(vertices[he[:, 0]] - vertices[he[:, 1]], axis=1)))
+    return near_points(vertices, points[flags], tol)
+
+
 def close_surface(
     mesh: PolyMesh,
     cfg: GenerateConfig,
@@ -222,7 +247,9 @@ def close_surface(
     `normal_agreement` is below ``cfg.min_normal_agreement`` are dropped first (unless that
     is every face: a mesh that disagrees with the condition everywhere says more about the
     condition's normals than about the mesh, and no faces at all is the worse output); then the
-    faces that cut another face, then the holes are closed and, ``cfg.close.regrow_rounds``
+    faces that cut another face, then the holes are closed (with the points and
+    ``cfg.close.open_rim_share`` > 0, the loops along the condition's own boundary,
+    `sheet_rim`, are an open sheet's rim and stay open) and, ``cfg.close.regrow_rounds``
     times, reopened where a fold blocks their fill (`lato2.topology.repair`, over every
     vertex and without parts); with ``cfg.close.centre_fill`` the holes still open get a fan
     from a new centre vertex (`lato2.topology.fans.centre_fans`; the only vertices added,
@@ -240,9 +267,12 @@ def close_surface(
         if (score >= cfg.min_normal_agreement).any():  # all off: the normals are suspect
             polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
     every = np.ones(len(v), bool)
-    new, fill = repair(v, [], polys, every, None, close)
+    rim = sheet_rim(v, polys, p, normals) if guided and close.open_rim_share > 0 else None
+    new, fill = repair(v, [], polys, every, None, close, open_at=rim)
     if close.centre_fill:
-        extra, fans = centre_fans(v, [*new, *fill], every, close.max_hole_edges)
+        extra, fans = centre_fans(
+            v, [*new, *fill], every, close.max_hole_edges, rim, close.open_rim_share
+        )
         v, fill = np.r_[v, extra], [*fill, *fans]
     out = (
         mesh

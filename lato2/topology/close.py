@@ -192,6 +192,18 @@ def _triangulate(x: np.ndarray, loop: np.ndarray, allowed: np.ndarray) -> list |
     return tris
 
 
+def holes_only(
+    loops: list[np.ndarray], open_at: np.ndarray | None, share: float = 0.5
+) -> list[np.ndarray]:
+    """The ``loops`` that are holes: all of them, unless ``open_at`` (a mask per vertex: on
+    the condition's own boundary, `lato2.topology.point_boundary`) marks at least ``share``
+    of a loop's vertices, which makes the loop an open sheet's rim; rims are left out.
+    ``share`` 0 (or no mask) leaves every loop in."""
+    if open_at is None or share <= 0:
+        return loops
+    return [lp for lp in loops if open_at[lp].mean() < share]
+
+
 def close_holes(
     vertices: np.ndarray,
     polygons: Sequence[np.ndarray],
@@ -200,6 +212,8 @@ def close_holes(
     max_loop: int = 256,
     bridge: bool = True,
     quads: bool = True,
+    open_at: np.ndarray | None = None,
+    open_share: float = 0.5,
 ) -> list[list[np.ndarray]]:
     """New faces that close the boundary loops touching the vertex mask ``region``, one list
     per loop (so that a caller can accept or refuse each loop's fill): triangles, except
@@ -212,10 +226,12 @@ def close_holes(
     first, so that the two sides of a seam that nothing joins close into one band. Bridging
     also joins a small hole inside one part to one in the other, whose band then cuts the
     surface, so `lato2.edit` leaves it off by default (`edit.close.bridge`). Loops longer than
-    ``max_loop`` are left open (an outer boundary, not a hole)."""
+    ``max_loop`` are left open (an outer boundary, not a hole), and so are the rims that
+    ``open_at`` marks (`holes_only`: an open sheet's own boundary; None: none)."""
     v = np.asarray(vertices, np.float64)
     region = np.asarray(region, bool)
     loops = [lp for lp in boundary_loops(polygons) if region[lp].any()]
+    loops = holes_only(loops, open_at, open_share)
     if parts is not None:
         parts = np.asarray(parts)
         if bridge:

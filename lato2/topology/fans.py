@@ -11,7 +11,7 @@ import numpy as np
 from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
 from lato2.metrics.sampling import triangle_frames
-from lato2.topology.close import boundary_loops
+from lato2.topology.close import boundary_loops, holes_only
 
 
 def centre_fans(
@@ -19,6 +19,8 @@ def centre_fans(
     faces: list[np.ndarray],
     region: np.ndarray,
     max_hole_edges: int,
+    open_at: np.ndarray | None = None,
+    open_share: float = 0.5,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """New vertices ``[M,3]`` and the triangles that close the holes still open after
     `repair`, one fan from a new vertex at each hole's centroid (a Steiner point).
@@ -31,12 +33,14 @@ def centre_fans(
     triangle, split); a fan is taken whole, and only when none of
     its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts
     another fan is refused with it) or is degenerate. Fans are wound against their loop, as
-    every fill is. The new vertices are numbered from ``len(vertices)`` in loop order."""
+    every fill is. The new vertices are numbered from ``len(vertices)`` in loop order.
+    The rims that ``open_at`` marks (an open sheet's boundary, `holes_only`) get no fan."""
     v = np.asarray(vertices, np.float64)
     n = len(v)
     loops = [  # simple loops (`boundary_loops`): a fan never repeats an edge
         lp for lp in boundary_loops(faces) if 4 <= len(lp) <= max_hole_edges and region[lp].any()
     ]
+    loops = holes_only(loops, open_at, open_share)
     if not loops:
         return np.zeros((0, 3)), []
     centres = np.array([v[lp].mean(0) for lp in loops])

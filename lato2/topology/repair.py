@@ -13,7 +13,7 @@ import numpy as np
 from lato2.config.close import CloseConfig
 from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.polymesh import PolyMesh
-from lato2.topology.close import boundary_loops, close_holes
+from lato2.topology.close import boundary_loops, close_holes, holes_only
 from lato2.topology.fill import clean_fills
 
 
@@ -25,6 +25,7 @@ def repair(
     parts: np.ndarray | None,
     cfg: CloseConfig,
     quads: bool = True,
+    open_at: np.ndarray | None = None,
 ) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The ``new`` faces that stay and the fill triangles, for a mesh of ``kept`` faces
     (never touched) and ``new`` ones (generated), closed as ``cfg`` says (the caller checks
@@ -48,18 +49,27 @@ def repair(
     band or quad of a loop can cut a face where its plain triangulation cuts nothing.
     Most of the stitched dev seams' last open loops were such (docs/experiments.md, "The
     stitching rules, one at a time"). Without ``parts`` (generation) ``cfg.bridge`` and
-    ``cfg.refill_plain`` do nothing."""
+    ``cfg.refill_plain`` do nothing.
+
+    ``open_at`` (a mask per vertex, or None): the vertices on the condition's own boundary
+    (generation: `lato2.topology.point_boundary`). A loop with at least
+    ``cfg.open_rim_share`` of its vertices on it is an open sheet's rim: it is never filled,
+    and never reopened by a regrow round (`lato2.topology.close.holes_only`). None (editing,
+    and a condition whose boundary nobody estimated) closes every loop as before."""
     max_hole_edges, fill_unit = cfg.max_hole_edges, cfg.fill_unit
+    rims = {"open_at": open_at, "open_share": cfg.open_rim_share}
     if cfg.drop_self_intersecting and new:
         hit = self_intersecting_mask(PolyMesh.from_polygons(vertices, [*kept, *new]))[len(kept) :]
         new = [p for p, h in zip(new, hit, strict=True) if not h]
 
     def close(faces: list[np.ndarray]) -> list[np.ndarray]:
-        loops = close_holes(vertices, faces, region, parts, max_hole_edges, cfg.bridge, quads)
+        loops = close_holes(
+            vertices, faces, region, parts, max_hole_edges, cfg.bridge, quads, **rims
+        )
         out = clean_fills(vertices, faces, loops, fill_unit)
         if parts is not None and cfg.refill_plain:  # what the fills across parts left open
             every = [*faces, *out]
-            loops = close_holes(vertices, every, region, None, max_hole_edges, False, False)
+            loops = close_holes(vertices, every, region, None, max_hole_edges, False, False, **rims)
             out += clean_fills(vertices, every, loops, fill_unit)
         return out
 
@@ -69,10 +79,10 @@ def repair(
         every = [*kept, *faces]
         out = np.zeros(len(faces), bool)
         loops = [lp for lp in boundary_loops(every) if len(lp) <= max_hole_edges]
-        loops = [lp for lp in loops if region[lp].any()]
+        loops = holes_only([lp for lp in loops if region[lp].any()], open_at, cfg.open_rim_share)
         if not loops:
             return out
-        fills = close_holes(vertices, every, region, parts, max_hole_edges, False, quads)
+        fills = close_holes(vertices, every, region, parts, max_hole_edges, False, quads, **rims)
         tris = [t for f in fills for t in f]
         if not tris:
             return out
