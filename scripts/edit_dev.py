@@ -16,7 +16,8 @@ do not hold, one connected component, at most --max-vertices; each normalised to
   keeps exactly (compared by corner positions, as indices change).
 - Part transformation: the vertices above the 70th percentile of x, rotated 30 degrees
   about z: stretched and self-intersecting faces, naive (old connectivity) against ours,
-  and the share of faces outside the transition region kept verbatim.
+  the share of faces outside the transition region kept verbatim, and the non-manifold
+  edges of the input and of the result.
 
     python scripts/edit_dev.py --meshes DIR --tflow build/tflow --tvae build/tvae [--gallery PNG]
 """
@@ -96,15 +97,16 @@ def _corner_keys(mesh: PolyMesh) -> list[tuple]:
     return [tuple(sorted(map(tuple, mesh.vertices[p].tolist()))) for p in mesh.polygons()]
 
 
-def far_kept(a: PolyMesh, b: PolyMesh, result: PolyMesh, diag: float) -> float:
+def far_kept(a: PolyMesh, b: PolyMesh, result: PolyMesh, diag: float) -> float | None:
     """The share of the halves' faces further than 10% of ``diag`` from the cut (x = 0,
-    the face's nearest corner) that ``result`` has exactly (by corner positions)."""
+    the face's nearest corner) that ``result`` has exactly (by corner positions); None when
+    no face is that far (a mesh thin across the cut)."""
     have = set(_corner_keys(result))
     far = []
     for h in (a, b):
         d = np.minimum.reduceat(np.abs(h.vertices[h.face_index, 0]), h.face_offsets[:-1])
         far += [k for k, f in zip(_corner_keys(h), d > 0.1 * diag, strict=True) if f]
-    return sum(k in have for k in far) / max(len(far), 1)
+    return sum(k in have for k in far) / len(far) if far else None
 
 
 def stitch_row(
@@ -210,7 +212,14 @@ def main() -> None:
         edit = transform_part(m, sel, models, params, rotate=(2, 30.0))
         rep = transform_report(m, edit, naive(m, sel, rotate=(2, 30.0)), transition_faces(m, sel))
         rows["transform"].append(
-            {"mesh": name, "faces": m.num_faces, "filled_faces": int(edit.filled.sum()), **rep}
+            {
+                "mesh": name,
+                "faces": m.num_faces,
+                "filled_faces": int(edit.filled.sum()),
+                **rep,
+                "input_non_manifold_edges": non_manifold_edges(m),
+                "non_manifold_edges": non_manifold_edges(edit.mesh),
+            }  # fmt: skip
         )
         print(json.dumps(rows["transform"][-1]), flush=True)
     if args.gallery:

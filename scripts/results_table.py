@@ -113,6 +113,7 @@ STAGES = (
             "other_condition": "reference: the flow given another mesh's condition",
             "constant": "reference: the train-mean latent, decoded",
             "gaussian": "reference: a draw of the train latent statistics, decoded",
+            "regressor": "reference: a per-cell ridge map from the condition, decoded",
             "fps": "reference: condition points thinned to N (no model)",
             "random": "reference: N random condition points (no model)",
         },

@@ -94,7 +94,9 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     m = train_vflow(tmp_path / "lat", store, tmp_path / "vvae", tmp_path / "vflow", p)
     assert m["num_meshes"] == 1 and 0.0 <= m["vertex_f1"] <= 1.0
     refs = m["references"]
-    assert set(refs) == {"flow", "other_condition", "constant", "gaussian", "fps", "random"}
+    assert set(refs) == {
+        "flow", "other_condition", "constant", "gaussian", "regressor", "fps", "random"
+    }  # fmt: skip
     assert refs["flow"]["cd_l1"] == pytest.approx(m["cd_l1"])  # the same seeded samples
     assert refs["fps"]["surface_dist"] == 0.0 == refs["random"]["surface_dist"]  # cloud points
     assert refs["flow"]["real_cd_l1"] == refs["flow"]["cd_l1"] and "synth_cd_l1" not in refs["fps"]

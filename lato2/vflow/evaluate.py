@@ -22,6 +22,7 @@ from lato2.utils.seeding import rng_for
 from lato2.vflow.condition import farthest_points
 from lato2.vflow.data import condition_pool
 from lato2.vflow.model import VFlow
+from lato2.vflow.regressor import CellRegressor
 from lato2.vflow.sample import Sampler, decode_latent, generate_vertices, on_cells
 from lato2.vvae.evaluate import score_mesh
 from lato2.vvae.model import VVAE
@@ -57,12 +58,15 @@ def evaluate_meshes(
     return out
 
 
-REFERENCES = ("other_condition", "constant", "gaussian", "fps", "random")
+REFERENCES = ("other_condition", "constant", "gaussian", "regressor", "fps", "random")
 """What a V-Flow score stands beside, each scored as the flow's samples are:
 - ``other_condition``: the flow on the mesh's own S and count, with another val mesh's
   condition (the condition gap: a flow that ignores its condition scores the same);
 - ``constant``: the train-mean latent on every cell of S, decoded;
 - ``gaussian``: a draw from the train per-channel mean and std on S, decoded;
+- ``regressor``: the per-cell ridge map from the cell's condition points, fitted on the
+  train split (`lato2.vflow.regressor`), decoded: what the condition predicts of the latent
+  with no flow (left out when no regressor is given);
 - ``fps``: the condition cloud thinned to N by farthest points (no model);
 - ``random``: N random condition points (no model)."""
 REFERENCE_KEYS = ("vertex_f1", "cd_l1", "surface_dist")
@@ -75,20 +79,23 @@ def reference_scores(
     store: SampleStore,
     indices: Sequence[int],
     sampler: Sampler,
+    regressor: CellRegressor | None = None,
 ) -> dict[str, dict[str, float | int]]:
-    """Per source (``flow`` and each of `REFERENCES`), mean `REFERENCE_KEYS` over the meshes
+    """Per source (``flow`` and each of `REFERENCES`; ``regressor`` only when given), mean `REFERENCE_KEYS` over the meshes
     at ``indices``, and the synthetic and real meshes apart (`lato2.metrics.scores.by_source`:
     ``synth_*``, ``real_*``, ``*_num_meshes``). ``surface_dist`` is the mean
     distance of a generated vertex to the nearest stored surface point."""
     from scipy.spatial import cKDTree
 
     items = [store.get(int(i), keys=("points", "normals", "mode", "vertices")) for i in indices]
-    rows: dict[str, list[dict[str, float]]] = {k: [] for k in ("flow", *REFERENCES)}
+    kinds = [k for k in ("flow", *REFERENCES) if k != "regressor" or regressor is not None]
+    rows: dict[str, list[dict[str, float]]] = {k: [] for k in kinds}
     for j, item in enumerate(items):
         other = items[(j + 1) % len(items)]
         gt = np.asarray(item["vertices"], np.float64)
         tree = cKDTree(np.asarray(item["points"], np.float64))
-        for kind, pos in _reference_vertices(vflow, vvae, stats, item, other, sampler).items():
+        refs = _reference_vertices(vflow, vvae, stats, item, other, sampler, regressor)
+        for kind, pos in refs.items():
             scores = score_mesh(voxelize(pos, vvae.fine_res), pos, gt, vvae.fine_res)
             scores["surface_dist"] = float(tree.query(pos)[0].mean()) if len(pos) else 1.0
             rows[kind].append(scores)
@@ -111,6 +118,7 @@ def _reference_vertices(
     item: dict,
     other: dict,
     sampler: Sampler,
+    regressor: CellRegressor | None,
 ) -> dict[str, np.ndarray]:
     """Vertex positions ``[n,3]`` of the flow and of each reference for one store item."""
     n, key = int(item["num_vertices"]), item["id"]
@@ -131,7 +139,7 @@ def _reference_vertices(
     fps = farthest_points(torch.as_tensor(pts, dtype=torch.float64)[None], min(n, len(pts)))[0]
     constant = on_cells(cells, mean.repeat(len(cells), 1), res)
     gaussian = on_cells(cells, mean + std * noise, res)
-    return {
+    out = {
         "flow": flow(pts, nrm),
         "other_condition": flow(*condition_pool(other)),
         "constant": decode_latent(vvae, constant, count)[1],
@@ -139,6 +147,10 @@ def _reference_vertices(
         "fps": pts[fps.numpy()].astype(np.float64),
         "random": pts[pick].astype(np.float64),
     }
+    if regressor is not None:
+        z = torch.as_tensor(regressor.predict(cells, pts, nrm), device=device)
+        out["regressor"] = decode_latent(vvae, on_cells(cells, mean + std * z, res), count)[1]
+    return out
 
 
 def mean_scores(results: Sequence[dict[str, float]]) -> dict[str, float]:

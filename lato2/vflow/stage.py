@@ -27,6 +27,7 @@ from lato2.vflow.data import VFlowDataset, collate_vflow
 from lato2.vflow.evaluate import evaluate_meshes, mean_scores, reference_scores
 from lato2.vflow.loss import loss_fn
 from lato2.vflow.model import VFlow
+from lato2.vflow.regressor import fit_regressor
 from lato2.vflow.sample import sampler_of
 from lato2.vvae.model import VVAE
 
@@ -88,7 +89,8 @@ def _train(store: SampleStore, latents: LatentStore, vvae: VVAE, out: Path, para
     val = store.split_indices("val")
     sampler = sampler_of(params)
     results = evaluate_meshes(result.model, vvae, stats, store, val, sampler)
-    refs = reference_scores(result.model, vvae, stats, store, val, sampler)
+    regressor = fit_regressor(((m.cells, m.z, m.points, m.normals) for m in data), cfg.latent_res)
+    refs = reference_scores(result.model, vvae, stats, store, val, sampler, regressor)
     metrics = {**mean_scores(results), "references": refs}
     write_scores(out, metrics, HEADLINE)
     return metrics
