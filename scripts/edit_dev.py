@@ -43,6 +43,7 @@ from lato2.edit.transform import naive, transform_part
 from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.normalize import normalize
 from lato2.mesh.polymesh import PolyMesh
+from lato2.mesh.quality import edge_components
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -75,22 +76,6 @@ def non_manifold_edges(mesh: PolyMesh) -> int:
     """Edges of more than two polygons."""
     _, counts = np.unique(np.sort(mesh.half_edges(), axis=1), axis=0, return_counts=True)
     return int((counts > 2).sum())
-
-
-def edge_components(mesh: PolyMesh) -> int:
-    """Components of polygons joined through shared edges (a bow-tie vertex joins nothing:
-    the writer splits it)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    if not mesh.num_faces:
-        return 0
-    he = np.sort(mesh.half_edges(), axis=1)
-    face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
-    edge = np.unique(he, axis=0, return_inverse=True)[1].reshape(-1) + mesh.num_faces
-    n = int(edge.max()) + 1
-    g = coo_matrix((np.ones(len(face)), (face, edge)), shape=(n, n))
-    return len(np.unique(connected_components(g, directed=False)[1][: mesh.num_faces]))
 
 
 def _corner_keys(mesh: PolyMesh) -> list[tuple]:

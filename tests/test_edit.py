@@ -23,7 +23,7 @@ from lato2.edit.stitch import stitch
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.mesh.polymesh import PolyMesh
-from lato2.mesh.quality import quality_report
+from lato2.mesh.quality import edge_components, quality_report
 from lato2.nn.io import save_model
 from lato2.tflow.basis import basis_args, latent_basis
 from lato2.tflow.model import TFlow
@@ -362,18 +362,6 @@ def _corner_keys(mesh: PolyMesh, faces: np.ndarray | None = None) -> list[tuple]
     return [tuple(sorted(map(tuple, mesh.vertices[polys[k]].tolist()))) for k in pick]
 
 
-def _edge_components(mesh: PolyMesh) -> int:
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    he = np.sort(mesh.half_edges(), axis=1)
-    face = np.repeat(np.arange(mesh.num_faces), mesh.face_size)
-    edge = np.unique(he, axis=0, return_inverse=True)[1].reshape(-1) + mesh.num_faces
-    n = int(edge.max()) + 1
-    g = coo_matrix((np.ones(len(face)), (face, edge)), shape=(n, n))
-    return len(np.unique(connected_components(g, directed=False)[1][: mesh.num_faces]))
-
-
 @pytest.mark.parametrize("shape", ["sphere", "torus"])
 def test_an_in_place_rejoin_keeps_the_far_faces_exactly(
     shape: str, models: Models, tmp_path: Path
@@ -406,9 +394,9 @@ def test_an_in_place_rejoin_keeps_the_far_faces_exactly(
         assert all(k in have for k in far)
         _, counts = np.unique(np.sort(out.mesh.half_edges(), axis=1), axis=0, return_counts=True)
         assert (counts <= 2).all()
-        assert _edge_components(out.mesh) <= _edge_components(whole)
+        assert edge_components(out.mesh) <= edge_components(whole)
         rep = save_marked(tmp_path / "s.obj", out.mesh, out.new)
-        assert rep["repaired"]["removed_faces"] == rep["repaired"]["flipped_faces"] == 0
+        assert not any(rep["repaired"].values())  # the writer changes nothing
         back = load_obj(tmp_path / "s.obj")
         assert set(_corner_keys(back)) >= set(far)  # the file's coordinates: exact too
         assert quality_report(back.welded())["non_manifold_edges"] == 0

@@ -107,3 +107,29 @@ def test_repeated_corners_are_collapsed_or_the_polygon_removed() -> None:
     out, counts = make_edge_manifold(mesh)
     assert [p.tolist() for p in out.polygons()] == [[0, 1, 2]]
     assert counts == {**ZERO, "collapsed_corners": 1, "removed_faces": 1}
+
+
+def moebius(n: int = 12) -> PolyMesh:
+    """A band of ``n`` quads with a half twist: no orientation is consistent on it."""
+    t = 2 * np.pi * np.arange(n) / n
+    centre = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+    across = np.stack([np.cos(t / 2) * np.cos(t), np.cos(t / 2) * np.sin(t), np.sin(t / 2)], 1)
+    v = np.concatenate([centre - 0.2 * across, centre + 0.2 * across])  # 0..n-1 one rim
+    quads = [[i, (i + 1), n + i + 1, n + i] for i in range(n - 1)]
+    quads.append([n - 1, n, 0, 2 * n - 1])  # the twist: the last quad joins rim to rim
+    return PolyMesh.from_polygons(v, quads)
+
+
+def test_a_non_orientable_band_loses_one_face_and_is_oriented() -> None:
+    band = moebius()
+    assert quality_report(band)["misoriented_edges"] >= 1
+    out, counts = make_edge_manifold(band)
+    rep = quality_report(out)
+    assert rep["misoriented_edges"] == 0 and rep["non_manifold_edges"] == 0
+    assert counts["unorientable_faces"] == 1 and out.num_faces == band.num_faces - 1
+    assert rep["components"] == 1  # a strip now, still in one piece
+    # an orientable mesh with a flipped face loses nothing (rule 4 alone)
+    cube = PolyMesh.from_polygons(CUBE_VERTS, [q[::-1] if k == 2 else q
+                                              for k, q in enumerate(CUBE_QUADS)])  # fmt: skip
+    out, counts = make_edge_manifold(cube)
+    assert counts["unorientable_faces"] == 0 and out.num_faces == 6

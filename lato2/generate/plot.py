@@ -32,9 +32,12 @@ def _wire(ax, mesh: PolyMesh) -> None:  # noqa: ANN001 (Axes3D)
 
 
 def gallery_png(rows: Sequence[GalleryRow], dpi: int = 70) -> bytes:
-    fig = new_figure(3.0 * 3, 3.0 * max(1, len(rows)))
+    height = 3.0 * max(1, len(rows))
+    fig = new_figure(3.0 * 3, height)
+    # the legend line sits at 97% of the height (`png_bytes`); the first row's two-line
+    # titles need about half an inch below it
     fig.subplots_adjust(
-        left=0.0, right=1.0, bottom=0.0, top=1.0 - 0.25 / max(1, len(rows)), wspace=0.0, hspace=0.12
+        left=0.0, right=1.0, bottom=0.0, top=0.97 - 0.5 / height, wspace=0.0, hspace=0.12
     )
     for k, r in enumerate(rows):
         ax = unit_axes(fig, len(rows), 3, 3 * k + 1, f"{r.id[:36]}\ncondition")

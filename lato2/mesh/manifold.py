@@ -26,8 +26,15 @@ Rules, in the order they run (each one's why):
 4. Orientation: within each component of polygons joined by edges, polygons are reversed
    (keeping their first corner, so the fan triangulation's apex stays) until neighbours
    traverse each shared edge in opposite directions, choosing of the two consistent
-   orientations the one that reverses fewer polygons (`flipped_faces`); a non-orientable
-   component keeps the breadth-first choice from its first polygon.
+   orientations the one that reverses fewer polygons (`flipped_faces`).
+5. A non-orientable component (a Moebius-like band: face recovery and hole fills can join
+   two sheets with a half twist) has no consistent orientation: after the breadth-first
+   choice from its first polygon, each edge whose two polygons still traverse it the same
+   way loses the polygon that the search reached later (`unorientable_faces`), bow-ties
+   that this leaves are split (rule 3) and rule 4 runs again, until every component is
+   oriented. A cut along the conflict edges would keep the faces, but its path must run
+   from rim to rim through vertices whose fans it splits; one polygon per conflict edge is
+   the simple, bounded repair (each round removes at least one).
 
 No vertex moves, and none is dropped: unused vertices stay, so the input's indices still
 name the same points (callers count vertices against what they asked for) and the output is
@@ -41,7 +48,9 @@ import numpy as np
 
 from lato2.mesh.polymesh import PolyMesh
 
-COUNT_KEYS = ("collapsed_corners", "removed_faces", "split_vertices", "flipped_faces")
+COUNT_KEYS = (
+    "collapsed_corners", "removed_faces", "split_vertices", "flipped_faces", "unorientable_faces"
+)  # fmt: skip
 
 
 def make_edge_manifold(mesh: PolyMesh) -> tuple[PolyMesh, dict[str, int]]:
@@ -61,7 +70,18 @@ def manifold_sources(mesh: PolyMesh) -> tuple[PolyMesh, dict[str, int], np.ndarr
     src = np.flatnonzero(~bad)[alive]
     counts["removed_faces"] = int(bad.sum() + (~alive).sum())
     out, counts["split_vertices"] = _split_fans(out)
-    out, counts["flipped_faces"] = _orient(out)
+    while True:  # rules 4 and 5
+        out, flipped, conflict = _orient(out)
+        counts["flipped_faces"] += flipped
+        if not conflict.any():
+            break
+        counts["unorientable_faces"] += int(conflict.sum())
+        src = src[~conflict]
+        out = PolyMesh.from_polygons(
+            out.vertices, [p for p, c in zip(out.polygons(), conflict, strict=True) if not c]
+        )
+        out, split = _split_fans(out)
+        counts["split_vertices"] += split
     return (mesh if not any(counts.values()) else out), counts, src
 
 
@@ -202,19 +222,22 @@ def _split_fans(mesh: PolyMesh) -> tuple[PolyMesh, int]:
     return PolyMesh(verts, new_id[label], mesh.face_size), len(moved)
 
 
-def _orient(mesh: PolyMesh) -> tuple[PolyMesh, int]:
-    """Rule 4: (mesh, polygons reversed). Runs on edges of at most two polygons."""
+def _orient(mesh: PolyMesh) -> tuple[PolyMesh, int, np.ndarray]:
+    """Rules 4 and 5: (mesh, polygons reversed, ``[F]`` the polygons that rule 5 removes:
+    of each edge still traversed one way by both, the one reached later). Runs on edges of
+    at most two polygons."""
     order, start, count = edge_groups(mesh)
     two = start[count == 2]
+    none = np.zeros(mesh.num_faces, bool)
     if not len(two):
-        return mesh, 0
+        return mesh, 0, none
     fi, fs = mesh.face_index, mesh.face_size
     face = np.repeat(np.arange(mesh.num_faces), fs)
     h1, h2 = order[two], order[two + 1]
     f, g = face[h1], face[h2]
     same = (fi[h1] == fi[h2]).astype(np.int8)  # 1: one of the two must be reversed
     if not same.any():
-        return mesh, 0
+        return mesh, 0, none
     src = np.concatenate([f, g])
     dst = np.concatenate([g, f])
     par = np.concatenate([same, same])
@@ -223,6 +246,8 @@ def _orient(mesh: PolyMesh) -> tuple[PolyMesh, int]:
     ptr = np.searchsorted(src, np.arange(mesh.num_faces + 1))
     flip = np.zeros(mesh.num_faces, np.int8)
     seen = np.zeros(mesh.num_faces, bool)
+    reached = np.zeros(mesh.num_faces, np.int64)  # breadth-first visit order
+    n_seen = 0
     for seed in range(mesh.num_faces):
         if seen[seed]:
             continue
@@ -237,10 +262,15 @@ def _orient(mesh: PolyMesh) -> tuple[PolyMesh, int]:
                     seen[v] = True
                     flip[v] = flip[u] ^ par[t]
                     comp.append(v)
+        reached[comp] = n_seen + np.arange(len(comp))
+        n_seen += len(comp)
         if 2 * int(flip[comp].sum()) > len(comp):
             flip[comp] ^= 1
+    conflict = none.copy()
+    bad = (same ^ flip[f] ^ flip[g]).astype(bool)
+    conflict[np.where(reached[f[bad]] > reached[g[bad]], f[bad], g[bad])] = True
     if not flip.any():
-        return mesh, 0
+        return mesh, 0, conflict
     polys = [np.concatenate([p[:1], p[:0:-1]]) if r else p
              for p, r in zip(mesh.polygons(), flip, strict=True)]  # fmt: skip
-    return PolyMesh.from_polygons(mesh.vertices, polys), int(flip.sum())
+    return PolyMesh.from_polygons(mesh.vertices, polys), int(flip.sum()), conflict

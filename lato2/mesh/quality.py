@@ -66,6 +66,12 @@ def quality_report(mesh: PolyMesh, reference: np.ndarray | None = None) -> dict[
     return report
 
 
+def edge_components(mesh: PolyMesh) -> int:
+    """The report's ``components``: polygons joined through shared edges (a bow-tie vertex
+    joins nothing: the writer splits it)."""
+    return _components(mesh, *edge_groups(mesh))
+
+
 def _components(mesh: PolyMesh, order: np.ndarray, start: np.ndarray, count: np.ndarray) -> int:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
