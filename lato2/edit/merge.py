@@ -14,7 +14,8 @@ centroid (`lato2.topology.fans`), the only vertices an edit adds (numbered after
 inputs'). What stays here is what only editing needs: the junction's candidate faces
 (`add_faces`), islands (`attached`), reattached input faces (`reattach`), the second
 closing they call for (`reclose`) and, last, the new faces made edge-manifold against the
-kept ones (`seam_manifold`), so that the writer's repair (`lato2.mesh.manifold`, which
+kept ones (`seam_manifold`) and the holes its drops open filled again (`refill_manifold`),
+so that the writer's repair (`lato2.mesh.manifold`, which
 also removes faces, splits bow-tie vertices into copies and reverses faces) finds nothing
 to change in the kept faces.
 """
@@ -37,9 +38,10 @@ from lato2.nn.io import load_checked
 from lato2.tflow.connect import connect_edges, face_config, load_tflow
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.topology.close import polygon_edge_keys
+from lato2.topology.close import close_holes, polygon_edge_keys
 from lato2.topology.faces import recover_faces
 from lato2.topology.fans import centre_fans
+from lato2.topology.fill import clean_fills
 from lato2.topology.repair import repair
 from lato2.tvae.model import TVAE
 
@@ -265,6 +267,31 @@ def _orient_new(
     return out[len(kept) :]
 
 
+def refill_manifold(
+    vertices: np.ndarray, faces: list[np.ndarray], region: np.ndarray, close: CloseConfig,
+    rounds: int = 2,
+) -> list[np.ndarray]:  # fmt: skip
+    """Plain fills of the holes that `seam_manifold`'s drops opened (loops touching
+    ``region``), each made edge-manifold against ``faces`` (which stay) in turn; up to
+    ``rounds`` times. Why: the closing ran before the drops, so a seam that it had closed
+    comes out with the small holes (mostly single triangles) where a bow-tie or a third
+    face on an edge was taken out; a fill of such a hole joins the fans it touches and
+    makes no new one."""
+    out: list[np.ndarray] = []
+    for _ in range(rounds):
+        every = [*faces, *out]
+        loops = close_holes(vertices, every, region, None, close.max_hole_edges, False)
+        more = clean_fills(vertices, every, loops, close.fill_unit)
+        if not more:
+            break
+        ok, more = seam_manifold(len(vertices), every, more)
+        more = [p for p, a in zip(more, ok, strict=True) if a]
+        if not more:
+            break
+        out += more
+    return out
+
+
 def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
@@ -322,6 +349,8 @@ def regenerate(
     m = len(new)
     new = [p for p, a in zip(both[:m], ok[:m], strict=True) if a]
     fill = [p for p, a in zip(both[m:], ok[m:], strict=True) if a]
+    if close.close_holes:
+        fill += refill_manifold(v, [*kept, *new, *fill], junction, close)
     mesh = PolyMesh.from_polygons(v, [*kept, *new, *fill])
     mark = np.r_[np.zeros(len(kept), bool), np.ones(len(new) + len(fill), bool)]
     filled = np.r_[np.zeros(len(kept) + len(new), bool), np.ones(len(fill), bool)]
