@@ -138,3 +138,30 @@ def test_welded_in_order_merges_split_vertices_and_keeps_the_order() -> None:
     assert [p.tolist() for p in out.polygons()] == [p.tolist() for p in polys]
     same, ident = base.welded_in_order()
     assert same is base and ident.tolist() == list(range(6))
+
+
+def _octahedron() -> tuple[np.ndarray, list[np.ndarray]]:
+    v = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], float)
+    tris = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]]
+    return 0.4 * v, [np.array(t) for t in tris]
+
+
+def test_refill_closes_the_holes_seam_manifold_opened_and_winds_them_as_their_neighbours() -> None:
+    from lato2.config.close import CloseConfig
+    from lato2.edit.merge import refill_manifold
+    from lato2.mesh.quality import quality_report
+
+    v, tris = _octahedron()
+    faces = tris[:3] + tris[4:]  # one triangle dropped: a 3-edge hole
+    region = np.ones(len(v), bool)
+    out = refill_manifold(v, faces, region, CloseConfig())
+    assert len(out) == 1 and set(out[0].tolist()) == set(tris[3].tolist())
+    rep = quality_report(PolyMesh.from_polygons(v, [*faces, *out]))
+    assert rep["boundary_edge_share"] == 0 and rep["misoriented_edges"] == 0
+    assert rep["non_manifold_edges"] == 0
+    # a hole away from the region is left alone
+    far = np.zeros(len(v), bool)
+    far[5] = True  # the dropped face's corners are 3, 0 and 4
+    assert refill_manifold(v, faces, far, CloseConfig()) == []
+    # nothing to fill: nothing added
+    assert refill_manifold(v, tris, region, CloseConfig()) == []
