@@ -3,9 +3,10 @@
 Meshes: real meshes of the --meshes folder that data/raw and tests/data
 do not hold, one connected component, at most --max-vertices; each normalised to the cube.
 
-- Stitching: each mesh cut by the plane x = 0, the faces that straddle it removed (a gap
-  of one face); ``rejoin``: its two halves stitched back; ``swap``: the left half of one
-  mesh with the right half of the next. The seam's vertices: the junction and the ends of
+- Stitching: each mesh cut by the plane x = 0 (``--cut-axis``, ``--cut-at median``: the
+  vertices' median instead), the faces that straddle it removed (a gap of one face);
+  ``rejoin``: its two halves stitched back; ``swap``: the left half of one mesh with the
+  right half of the next. The seam's vertices: the junction and the ends of
   the halves' boundary edges (the same set whatever the junction rule). Reported: the
   components holding a seam vertex (target 1), the boundary edges at the seam (both ends
   seam vertices) against the halves' boundary edges, self-intersecting faces (of the halves
@@ -60,9 +61,17 @@ def dev_meshes(folder: Path, max_vertices: int) -> dict[str, PolyMesh]:
     return out
 
 
-def half(mesh: PolyMesh, left: bool) -> PolyMesh:
-    """The faces wholly on one side of x = 0, vertices compacted."""
-    x = mesh.vertices[:, 0][mesh.face_index]
+AXES = "xyz"
+
+
+def cut_value(mesh: PolyMesh, axis: int, at: str) -> float:
+    """Where the cut plane crosses ``axis``: 0 (``zero``) or the vertices' median."""
+    return float(np.median(mesh.vertices[:, axis])) if at == "median" else 0.0
+
+
+def half(mesh: PolyMesh, left: bool, axis: int = 0, at: str = "zero") -> PolyMesh:
+    """The faces wholly on one side of the cut plane (`cut_value`), vertices compacted."""
+    x = mesh.vertices[:, axis][mesh.face_index] - cut_value(mesh, axis, at)
     side = (x < 0) if left else (x >= 0)
     keep = np.minimum.reduceat(side.astype(int), mesh.face_offsets[:-1]) > 0
     polys = [p for p, k in zip(mesh.polygons(), keep, strict=True) if k]
@@ -82,14 +91,17 @@ def _corner_keys(mesh: PolyMesh) -> list[tuple]:
     return [tuple(sorted(map(tuple, mesh.vertices[p].tolist()))) for p in mesh.polygons()]
 
 
-def far_kept(a: PolyMesh, b: PolyMesh, result: PolyMesh, diag: float) -> float | None:
-    """The share of the halves' faces further than 10% of ``diag`` from the cut (x = 0,
-    the face's nearest corner) that ``result`` has exactly (by corner positions); None when
-    no face is that far (a mesh thin across the cut)."""
+def far_kept(
+    a: PolyMesh, b: PolyMesh, result: PolyMesh, diag: float, axis: int = 0, plane: float = 0.0
+) -> float | None:
+    """The share of the halves' faces further than 10% of ``diag`` from the cut (the plane
+    ``axis`` = ``plane``, the face's nearest corner) that ``result`` has exactly (by corner
+    positions); None when no face is that far (a mesh thin across the cut)."""
     have = set(_corner_keys(result))
     far = []
     for h in (a, b):
-        d = np.minimum.reduceat(np.abs(h.vertices[h.face_index, 0]), h.face_offsets[:-1])
+        x = np.abs(h.vertices[h.face_index, axis] - plane)
+        d = np.minimum.reduceat(x, h.face_offsets[:-1])
         far += [k for k, f in zip(_corner_keys(h), d > 0.1 * diag, strict=True) if f]
     return sum(k in have for k in far) / len(far) if far else None
 
@@ -103,6 +115,8 @@ def stitch_row(
     rings: int | None,
     align: str = "none",
     whole: PolyMesh | None = None,
+    axis: int = 0,
+    at: str = "zero",
 ) -> tuple[dict, Edit]:
     """The row of one stitch; ``whole``: the mesh the halves were cut from (``rejoin``),
     for the components and the far faces kept."""
@@ -135,7 +149,7 @@ def stitch_row(
     if whole is not None:
         diag = float(np.linalg.norm(np.ptp(whole.vertices, axis=0)))
         row["whole_components"] = edge_components(whole)
-        row["far_faces_kept"] = far_kept(a, b, edit.mesh, diag)
+        row["far_faces_kept"] = far_kept(a, b, edit.mesh, diag, axis, cut_value(whole, axis, at))
     return row, edit
 
 
@@ -155,6 +169,9 @@ def main() -> None:
         help="override an edit param (repeatable; dotted below edit), e.g. --edit "
         "hold_together=off or --edit close.regrow_rounds=0",
     )  # fmt: skip
+    ap.add_argument("--cut-axis", choices=list(AXES), default="x", help="the cut plane's normal")
+    ap.add_argument("--cut-at", choices=["zero", "median"], default="zero",
+                    help="the plane at 0 or at the vertices' median")  # fmt: skip
     ap.add_argument("--no-transform", action="store_true", help="stitching only")
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--gallery", type=Path, default=None, help="PNG of the stitches")
@@ -173,6 +190,7 @@ def main() -> None:
     if update:  # validated like params.yaml: a bad key or value fails here
         edit = type(params.edit).model_validate(deep_merge(params.edit.model_dump(), update))
         params = params.model_copy(update={"edit": edit})
+    axis = AXES.index(args.cut_axis)
     models = Models.load(args.tflow, args.tvae)
     meshes = dev_meshes(args.meshes, args.max_vertices)
     names = list(meshes)
@@ -183,8 +201,9 @@ def main() -> None:
         other = meshes[names[(k + 1) % len(names)]]
         for mode, right in (("rejoin", m), ("swap", other)):
             r, edit = stitch_row(
-                half(m, True), half(right, False), models, params, args.radius, args.rings,
-                args.align, m if mode == "rejoin" else None,
+                half(m, True, axis, args.cut_at), half(right, False, axis, args.cut_at),
+                models, params, args.radius, args.rings, args.align,
+                m if mode == "rejoin" else None, axis, args.cut_at,
             )  # fmt: skip
             rows["stitch"].append({"mesh": name, "mode": mode, **r})
             pct = 100 * r["seam_boundary_edges"] / max(r["cut_boundary_edges"], 1)
