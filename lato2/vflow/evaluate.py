@@ -81,10 +81,11 @@ def reference_scores(
     sampler: Sampler,
     regressor: CellRegressor | None = None,
 ) -> dict[str, dict[str, float | int]]:
-    """Per source (``flow`` and each of `REFERENCES`; ``regressor`` only when given), mean `REFERENCE_KEYS` over the meshes
-    at ``indices``, and the synthetic and real meshes apart (`lato2.metrics.scores.by_source`:
-    ``synth_*``, ``real_*``, ``*_num_meshes``). ``surface_dist`` is the mean
-    distance of a generated vertex to the nearest stored surface point."""
+    """Per source (``flow`` and each of `REFERENCES`; ``regressor`` only when given), mean
+    `REFERENCE_KEYS` over the meshes at ``indices``, and the synthetic and real meshes apart
+    (`lato2.metrics.scores.by_source`: ``synth_*``, ``real_*``, ``*_num_meshes``).
+    ``surface_dist`` is the mean distance of a generated vertex to the nearest stored
+    surface point."""
     from scipy.spatial import cKDTree
 
     items = [store.get(int(i), keys=("points", "normals", "mode", "vertices")) for i in indices]

@@ -41,13 +41,11 @@ def cell_features(
     cells = np.asarray(cells, np.int64).reshape(-1, 3)
     pts = np.asarray(points, np.float64).reshape(-1, 3)
     nrm = np.asarray(normals, np.float64).reshape(-1, 3)
-    keys = cell_keys(cells, res)
-    order = np.argsort(keys)
+    find = _cell_rows(cells, res)
     ij = voxelize(pts, res).astype(np.int64)
-    pos = np.searchsorted(keys[order], cell_keys(ij, res))
-    pos = np.minimum(pos, len(keys) - 1)
-    inside = keys[order][pos] == cell_keys(ij, res)
-    row = order[pos[inside]]
+    hit = find(ij)
+    inside = hit >= 0
+    row = hit[inside]
     u = (pts[inside] - cell_centers(ij[inside], res)) * res
     n = nrm[inside]
     per_point = np.concatenate(
@@ -61,24 +59,35 @@ def cell_features(
     own = np.concatenate(
         [np.ones((len(cells), 1)), (count == 0)[:, None], np.log1p(count)[:, None], means], axis=1
     )
-    return np.concatenate([own, _neighbourhood_mean(cells, keys, own, res)], axis=1)
+    return np.concatenate([own, _neighbourhood_mean(cells, find, own, res)], axis=1)
 
 
-def _neighbourhood_mean(
-    cells: np.ndarray, keys: np.ndarray, own: np.ndarray, res: int
-) -> np.ndarray:
-    """Each cell's mean of ``own`` over the cells of S in its 3x3x3 box (itself included)."""
+def _cell_rows(cells: np.ndarray, res: int):  # -> Callable[[np.ndarray], np.ndarray]
+    """A lookup ``ij [M,3] -> [M]``: the row of each cell in ``cells`` (-1 when absent),
+    by binary search in the sorted cell keys (sorted once)."""
+    keys = cell_keys(cells, res)
     order = np.argsort(keys)
     sorted_keys = keys[order]
+
+    def find(ij: np.ndarray) -> np.ndarray:
+        q = cell_keys(ij, res)
+        pos = np.minimum(np.searchsorted(sorted_keys, q), max(len(keys) - 1, 0))
+        return np.where(sorted_keys[pos] == q, order[pos], -1)
+
+    return find
+
+
+def _neighbourhood_mean(cells: np.ndarray, find, own: np.ndarray, res: int) -> np.ndarray:  # noqa: ANN001
+    """Each cell's mean of ``own`` over the cells of S in its 3x3x3 box (itself included),
+    ``find`` being `_cell_rows` of ``cells``."""
     total = np.zeros_like(own)
     seen = np.zeros(len(cells))
     for d in np.stack(np.meshgrid(*[np.arange(-1, 2)] * 3, indexing="ij"), -1).reshape(-1, 3):
         nb = cells + d
         valid = ((nb >= 0) & (nb < res)).all(1)
-        nk = cell_keys(np.clip(nb, 0, res - 1), res)
-        pos = np.minimum(np.searchsorted(sorted_keys, nk), len(keys) - 1)
-        hit = valid & (sorted_keys[pos] == nk)
-        total[hit] += own[order[pos[hit]]]
+        row = find(np.clip(nb, 0, res - 1))
+        hit = valid & (row >= 0)
+        total[hit] += own[row[hit]]
         seen[hit] += 1
     return total / np.maximum(seen, 1)[:, None]
 
