@@ -77,7 +77,6 @@ vvae:
   dec_blocks: 1
   cross_heads: 4
   latent_skip: true
-  skip_source: latent
   prune_threshold: 0.5
   prune_thresholds: []
   calibrate_meshes: 16
@@ -138,10 +137,8 @@ tvae:
   offset_sketch: true
   sketch_features: 64
   sketch_sigma: 4.0
-  sketch_k: 4
   sketch_radius: 3.0
   sketch_solve_k: 64
-  sketch_ridge: 0.05
   deterministic: false
   dense_mask_max_n: 4096
   knn_k: 16
@@ -331,11 +328,8 @@ generate:
   snap: true
   snap_neighbours: 8
   # then spread_iterations rounds in which crowded vertices push apart along the surface
-  # (each by spread_step x (local spacing - distance) from each of its spread_neighbours
-  # nearest) and snap again; 0 = off (docs/experiments.md, Session 14)
+  # and snap again; 0 = off (docs/experiments.md, Session 14)
   spread_iterations: 3
-  spread_step: 0.5
-  spread_neighbours: 6
   # the hole closing after the T-Flow (lato2/config/close.py: the rules editing shares);
   # close_holes false also skips min_normal_agreement and the flips below
   close:

@@ -33,7 +33,7 @@ import numpy as np
 
 from lato2.config import load_params
 from lato2.config.profile import deep_merge
-from lato2.edit.merge import Edit, Models
+from lato2.edit.merge import Edit
 from lato2.edit.plot import edits_png
 from lato2.edit.quality import boundary_edges, components_touching
 from lato2.edit.region import transition_faces
@@ -45,6 +45,7 @@ from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.normalize import normalize
 from lato2.mesh.polymesh import PolyMesh
 from lato2.mesh.quality import edge_components
+from lato2.tflow.connect import TopologyModels, load_topology_models
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -109,7 +110,7 @@ def far_kept(
 def stitch_row(
     a: PolyMesh,
     b: PolyMesh,
-    models: Models,
+    models: TopologyModels,
     params,
     radius: float | None,
     rings: int | None,
@@ -191,7 +192,7 @@ def main() -> None:
         edit = type(params.edit).model_validate(deep_merge(params.edit.model_dump(), update))
         params = params.model_copy(update={"edit": edit})
     axis = AXES.index(args.cut_axis)
-    models = Models.load(args.tflow, args.tvae)
+    models = load_topology_models(args.tflow, args.tvae)
     meshes = dev_meshes(args.meshes, args.max_vertices)
     names = list(meshes)
     rows: dict[str, list] = {"stitch": [], "transform": []}

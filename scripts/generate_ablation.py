@@ -54,7 +54,7 @@ def main() -> None:
         p = base.model_copy(update={"generate": g.model_copy(update=update)})
         if name.startswith("reference"):
 
-            def points_only(vflow, vvae, stats, points, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
+            def points_only(models, points, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003, ANN202
                 v = np.asarray(points, np.float64)
                 return None, None, v
 

@@ -145,3 +145,18 @@ def test_paper_profile_flows_fit_its_vaes() -> None:
         False,
         False,
     )
+
+
+def test_retired_settings_load_at_their_fixed_value_and_fail_by_name_otherwise() -> None:
+    """Old params files and checkpoints name settings that are now constants: they load
+    while they hold the constant, and any other value is an error that names the setting."""
+    old = parse_params({"tvae": {"sketch_k": 4, "sketch_ridge": 0.05},
+                        "generate": {"spread_step": 0.5, "spread_neighbours": 6}})  # fmt: skip
+    assert old == parse_params({})
+    assert "sketch_k" not in old.tvae.model_dump()
+    with pytest.raises(ParamsError, match="sketch_k is no longer a setting.*fixes it at 4, got 8"):
+        parse_params({"tvae": {"sketch_k": 8}})
+    with pytest.raises(ParamsError, match="spread_neighbours is no longer a setting"):
+        parse_params({"generate": {"spread_neighbours": 12}})
+    with pytest.raises(ParamsError, match="tvae.sketch_sigmaa"):
+        parse_params({"tvae": {"sketch_sigmaa": 4.0}})  # a typo is still no retired setting

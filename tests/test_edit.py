@@ -16,7 +16,6 @@ from typer.testing import CliRunner
 
 from lato2.config import parse_params
 from lato2.config.tvae import TVAEConfig
-from lato2.edit.merge import Models
 from lato2.edit.region import stitch_junction, transition_faces
 from lato2.edit.selection import SelectionError, parse_rotation, select_vertices
 from lato2.edit.stitch import stitch
@@ -26,6 +25,7 @@ from lato2.mesh.polymesh import PolyMesh
 from lato2.mesh.quality import edge_components, quality_report
 from lato2.nn.io import save_model
 from lato2.tflow.basis import basis_args, latent_basis
+from lato2.tflow.connect import TopologyModels
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats, known_latent, sample_topology
 from lato2.tvae.model import TVAE
@@ -38,34 +38,36 @@ PARAMS = {**TINY_PARAMS, "tflow": {**FTINY, "latent_dim": 6, "cg_res": 8, "steps
 
 
 @pytest.fixture(scope="module")
-def models() -> Models:
+def models() -> TopologyModels:
     torch.manual_seed(0)
     tvae = TVAE(TVAEConfig(**TTINY, latent_dim=6)).eval()
     flow = TFlow(parse_params(PARAMS).tflow).eval()
     with torch.no_grad():
         for p in flow.parameters():
             p.add_(0.05 * torch.randn_like(p))
-    return Models(flow, LatentStats(np.full(6, 0.1, np.float32), np.full(6, 2.0, np.float32)), tvae)
+    return TopologyModels(
+        flow, LatentStats(np.full(6, 0.1, np.float32), np.full(6, 2.0, np.float32)), tvae
+    )
 
 
-def test_inpainted_sampling_holds_the_known_latents_exactly(models: Models) -> None:
+def test_inpainted_sampling_holds_the_known_latents_exactly(models: TopologyModels) -> None:
     mesh = normalize(load_obj(FISH))
     v, e = mesh.vertices.astype(np.float32), mesh.edges()
     hold = np.arange(len(v)) % 3 != 0
     st = models.stats
-    z = sample_topology(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae, (hold, e)).z
+    z = sample_topology(models.flow, st, v, None, 3, 1.0, 0, "k", models.vae, (hold, e)).z
     ones = torch.ones(1, len(v), dtype=torch.bool)
-    args = basis_args(models.tflow.config)
-    basis = latent_basis(models.tvae, torch.as_tensor(v)[None], ones, st.mean, st.std, **args)
-    want = known_latent(models.tvae, st, v, e, basis) * torch.as_tensor(st.std) + torch.as_tensor(
+    args = basis_args(models.flow.config)
+    basis = latent_basis(models.vae, torch.as_tensor(v)[None], ones, st.mean, st.std, **args)
+    want = known_latent(models.vae, st, v, e, basis) * torch.as_tensor(st.std) + torch.as_tensor(
         st.mean
     )
     assert torch.equal(z[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
-    free = sample_topology(models.tflow, st, v, None, 3, 1.0, 0, "k", models.tvae).z
+    free = sample_topology(models.flow, st, v, None, 3, 1.0, 0, "k", models.vae).z
     assert not torch.equal(free[torch.as_tensor(hold)], want[torch.as_tensor(hold)])
 
 
-def test_stitching_two_copies_placed_apart_keeps_each_copys_faces(models: Models) -> None:
+def test_stitching_two_copies_placed_apart_keeps_each_copys_faces(models: TopologyModels) -> None:
     mesh = normalize(load_obj(FISH))
     far = mesh.with_vertices(mesh.vertices + [3.0, 0.0, 0.0])
     out = stitch([mesh, far], models, parse_params(PARAMS), align="none")
@@ -122,17 +124,17 @@ def test_selections_and_their_errors(tmp_path: Path) -> None:
             parse_rotation(rot)
 
 
-def _saved(models: Models, root: Path) -> list[str]:
-    save_model(models.tflow, root / "tflow")
+def _saved(models: TopologyModels, root: Path) -> list[str]:
+    save_model(models.flow, root / "tflow")
     models.stats.save(root / "tflow")
-    save_model(models.tvae, root / "tvae")
+    save_model(models.vae, root / "tvae")
     (root / "params.yaml").write_text(__import__("yaml").safe_dump(PARAMS))
     return ["--tflow", str(root / "tflow"), "--tvae", str(root / "tvae"),
             "--params", str(root / "params.yaml")]  # fmt: skip
 
 
 def test_commands_zero_rotation_is_the_input_and_bad_inputs_write_nothing(
-    models: Models, tmp_path: Path
+    models: TopologyModels, tmp_path: Path
 ) -> None:
     common = _saved(models, tmp_path)
     src = tmp_path / "fish.obj"
@@ -165,7 +167,9 @@ def test_commands_zero_rotation_is_the_input_and_bad_inputs_write_nothing(
     assert "g kept" in (tmp_path / "two.obj").read_text()
 
 
-def test_commands_weld_a_triangle_formats_split_vertices(models: Models, tmp_path: Path) -> None:
+def test_commands_weld_a_triangle_formats_split_vertices(
+    models: TopologyModels, tmp_path: Path
+) -> None:
     import trimesh
 
     from lato2.edit.stage import stitch_files, transform_file
@@ -266,7 +270,7 @@ def test_an_edited_mesh_is_written_edge_manifold_with_its_marks_and_report(
     assert json.loads(report_path(tmp_path / "m.obj").read_text()) == rep
 
 
-def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: Models) -> None:
+def test_regenerate_fans_a_hole_that_no_diagonal_can_close(models: TopologyModels) -> None:
     from test_close import _saddle_hole
 
     from lato2.edit.merge import regenerate
@@ -294,7 +298,7 @@ def _with_edit(**update: object):
 
 
 def test_stitching_holds_an_input_together_where_the_junction_would_cut_it(
-    models: Models,
+    models: TopologyModels,
 ) -> None:
     from test_stitch_rules import _strip
 
@@ -327,7 +331,7 @@ def test_stitching_holds_an_input_together_where_the_junction_would_cut_it(
     assert got == [p.tolist() for p in runs[pick].mesh.polygons()]
 
 
-def test_stitching_drops_and_counts_repeated_faces(models: Models) -> None:
+def test_stitching_drops_and_counts_repeated_faces(models: TopologyModels) -> None:
     from test_stitch_rules import _strip
 
     a = _strip(4)
@@ -364,7 +368,7 @@ def _corner_keys(mesh: PolyMesh, faces: np.ndarray | None = None) -> list[tuple]
 
 @pytest.mark.parametrize("shape", ["sphere", "torus"])
 def test_an_in_place_rejoin_keeps_the_far_faces_exactly(
-    shape: str, models: Models, tmp_path: Path
+    shape: str, models: TopologyModels, tmp_path: Path
 ) -> None:
     """A mesh cut at its median height, the halves stitched back with the default
     (``auto``, which finds them in place) and with ``none``: every face further than 10%
@@ -407,7 +411,7 @@ def test_an_in_place_rejoin_keeps_the_far_faces_exactly(
         assert [p.tolist() for p in got] == [p.tolist() for p in want]
 
 
-def test_auto_lays_inputs_apart_side_by_side(models: Models) -> None:
+def test_auto_lays_inputs_apart_side_by_side(models: TopologyModels) -> None:
     from lato2.edit.stitch import resolve_align
 
     mesh = normalize(load_obj(FISH))

@@ -256,7 +256,8 @@ def test_glb_reference_is_welded_across_seams(tmp_path: Path) -> None:
 
 def test_write_recovered_round_trips_quads(tmp_path: Path) -> None:
     v, f = _cube()
-    poly, tri = write_recovered(tmp_path / "p.obj", tmp_path / "t.obj", v, _edges(f))
+    poly = PolyMesh.from_polygons(v, recover_faces(v, _edges(f)))
+    tri = write_recovered(tmp_path / "p.obj", tmp_path / "t.obj", poly)
     assert _canon(load_obj(tmp_path / "p.obj").polygons()) == _canon(f)  # quads kept
     assert load_obj(tmp_path / "t.obj").counts() == {"num_tri": 12, "num_quad": 0, "num_ngon": 0}
     assert poly.num_faces == 6 and tri.num_faces == 12

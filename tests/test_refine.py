@@ -70,7 +70,7 @@ def test_refine_vertices_follows_its_params() -> None:
     assert np.array_equal(r[:, :2], thin(cand, 40)[:, :2])
     spread_cfg = GenerateConfig(spread_iterations=3)
     sp = refine_vertices(cand, 40, pts, spread_cfg, True)
-    assert np.array_equal(sp, spread(r, pts, None, 3, spread_cfg.spread_step))
+    assert np.array_equal(sp, spread(r, pts, None, 3))
     # count control by the flow alone (no decoded count): nothing to thin, still snapped
     assert len(refine_vertices(cand, 40, pts, full, False)) == len(cand)
     # a slanted cloud in the cube's corner (x + z = 0.9, x and z up to 0.5): a vertex at

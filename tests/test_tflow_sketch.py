@@ -281,16 +281,17 @@ def test_flow_probs_replace_the_decoded_probabilities_of_candidate_pairs() -> No
 
 def test_face_weak_prob_hands_the_flow_weights_to_face_recovery() -> None:
     from lato2.config import parse_params
-    from lato2.tflow.connect import face_config, predict_edges
+    from lato2.tflow.connect import TopologyModels, connect_edges, face_config
     from lato2.tflow.sample import LatentStats, sample_topology
 
     tvae, (v, _) = tiny_tvae(), grid_mesh()
     flow = sketch_flow()
     st = LatentStats(np.zeros(L, np.float32), np.ones(L, np.float32))
-    args = (tvae, st, v, None, 3, 1.0, 0, "k")
-    plain = predict_edges(flow, *args)
+    models, params = TopologyModels(flow, st, tvae), parse_params({})
+    flow.config = flow.config.model_copy(update={"cg": False})
+    plain = connect_edges(v, models, params, 3, 0, key="k")
     flow.config = flow.config.model_copy(update={"face_weak_prob": 0.35})
-    mine = predict_edges(flow, *args)
+    mine = connect_edges(v, models, params, 3, 0, key="k")
     assert torch.equal(plain.edges, mine.edges)  # the same decoded edges ...
     s = sample_topology(flow, st, v, None, 3, 1.0, 0, "k", tvae)
     keys = {tuple(e): p for e, p in zip(s.pair_edges.tolist(), s.pair_probs, strict=True)}
@@ -298,7 +299,6 @@ def test_face_weak_prob_hands_the_flow_weights_to_face_recovery() -> None:
     assert hit  # ... and the candidate pairs among them carry the flow's weights
     for i in hit:
         assert mine.probs[i].item() == pytest.approx(float(keys[tuple(mine.edges[i].tolist())]))
-    params = parse_params({})
     assert face_config(params, flow).weak_edge_prob == 0.35
     assert face_config(params, flow).max_face_sides == params.topo.max_face_sides
     flow.config = flow.config.model_copy(update={"face_weak_prob": None})

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -93,7 +94,7 @@ def test_rope_scores_depend_on_position_differences_only() -> None:
 
     def scores(p: torch.Tensor) -> torch.Tensor:
         cs = rope.angles(p)
-        return rope(q, cs) @ rope(k, cs).transpose(-1, -2)
+        return cs.rotate(q) @ cs.rotate(k).transpose(-1, -2)
 
     torch.testing.assert_close(
         scores(pos), scores(pos + torch.tensor([7, -3, 50])), atol=1e-4, rtol=1e-4
@@ -385,6 +386,16 @@ def test_save_load_roundtrip(tmp_path: Path) -> None:
     a, b = model.reconstruct(v, e), loaded.reconstruct(v, e)
     assert torch.equal(a.edges, b.edges) and torch.equal(a.probs, b.probs)
     assert a.recall is not None
+    # a checkpoint written while sketch_k / sketch_ridge were settings loads as the same model
+    path = tmp_path / "tvae.json"
+    meta = json.loads(path.read_text())
+    meta["args"]["config"].update(sketch_k=4, sketch_ridge=0.05)
+    path.write_text(json.dumps(meta))
+    assert load_model(tmp_path, "tvae").config == model.config
+    meta["args"]["config"]["sketch_k"] = 6  # a value the code no longer honours
+    path.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="sketch_k is no longer a setting"):
+        load_model(tmp_path, "tvae")
 
 
 def test_bad_batches_are_rejected() -> None:

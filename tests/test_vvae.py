@@ -420,12 +420,9 @@ def test_latent_skip_codes_the_position_inside_the_latent_cell() -> None:
     assert not torch.allclose(out[0], out[2])
 
 
-@pytest.mark.parametrize("source", ["latent", "context"])
-def test_skip_source_picks_the_tokens_before_or_after_the_transformer(
-    store: Path, monkeypatch, source: str
-) -> None:
-    """With ``skip_source: latent`` the skip's tokens do not depend on the decoder's
-    transformer weights; with ``context`` they do."""
+def test_the_skip_reads_the_tokens_before_the_transformer(store: Path, monkeypatch) -> None:
+    """The skip's tokens do not depend on the decoder's transformer weights, while the
+    context that the cross-attention reads does."""
     from lato2.vvae import blocks as vvae_blocks
 
     seen: list[torch.Tensor] = []
@@ -437,15 +434,16 @@ def test_skip_source_picks_the_tokens_before_or_after_the_transformer(
 
     monkeypatch.setattr(vvae_blocks.LatentSkip, "forward", spy)
     kw, t = model_inputs(_batch(store), FINE)
-    m = _model(skip_source=source)
+    m = _model()
     with torch.no_grad():
         z = m.encode(**kw).mu
-        m.decode(z, t)
+        first = m.decode(z, t)
         for p in m.decoder.parameters():
             p.add_(torch.randn_like(p))
-        m.decode(z, t)
+        second = m.decode(z, t)
     before, after = seen[0], seen[len(seen) // 2]
-    assert torch.equal(before, after) == (source == "latent")
+    assert torch.equal(before, after)
+    assert not torch.equal(first.levels[0].logits, second.levels[0].logits)
 
 
 def test_latent_skip_off_builds_without_it(store: Path) -> None:

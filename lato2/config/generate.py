@@ -11,6 +11,7 @@ from lato2.config.close import CloseConfig
 
 
 class GenerateConfig(Section):
+    RETIRED = {"spread_step": 0.5, "spread_neighbours": 6}  # refine.spread's defaults
     split: Literal["train", "val", "test"] = "test"  # meshes the generate/evaluate stages use
     # meshes of the split the generate/evaluate stages use: real (non-synthetic) first, then
     # in store order; 0 = all. The CPU budget of the default DAG sets it (docs/experiments.md)
@@ -33,11 +34,8 @@ class GenerateConfig(Section):
     snap: bool = True
     snap_neighbours: int = Field(8, ge=3, le=64)
     # after snapping, rounds in which crowded vertices push apart along the condition's
-    # surface (refine.spread: each by spread_step x (local spacing - distance) from each of
-    # its spread_neighbours nearest; 0 = off), needs snap
+    # surface (refine.spread; 0 = off), needs snap
     spread_iterations: int = Field(3, ge=0, le=32)
-    spread_step: float = Field(0.5, gt=0.0, le=1.0)
-    spread_neighbours: int = Field(6, ge=1, le=32)
     # after the T-Flow's faces, the hole closing (lato2.config.close, the rules editing
     # shares: close.close_holes off skips the two steps below as well); generation has no
     # parts, so its refill_plain stays false, as it always was

@@ -24,6 +24,7 @@ _TVAE_TRAIN = TrainConfig(
 
 
 class TVAEConfig(Section):
+    RETIRED = {"sketch_k": 4, "sketch_ridge": 0.05}  # offset_sketch.SPACING_K, OffsetSketch's ridge
     bins: int = Field(1024, ge=2, le=65536)  # coordinate quantisation per axis (paper 1024)
     fourier_width: int = Field(48, ge=6)  # sinusoid features, multiple of 6 (paper 768)
     width: int = Field(64, ge=8)  # transformer width
@@ -52,11 +53,9 @@ class TVAEConfig(Section):
     offset_sketch: bool = True
     sketch_features: int = Field(64, ge=1)  # random Fourier features F of an offset
     sketch_sigma: float = Field(4.0, gt=0)  # their initial frequency scale, per vertex spacing
-    sketch_k: int = Field(4, ge=1)  # neighbours that define a mesh's vertex spacing
     sketch_radius: float = Field(3.0, gt=0)  # initial envelope radius of the readout, in spacings
-    # least-squares sketch over each vertex's K nearest (0 = the plain sum), and its ridge
+    # least-squares sketch over each vertex's K nearest (0 = the plain sum)
     sketch_solve_k: int = Field(64, ge=0)
-    sketch_ridge: float = Field(0.05, gt=0)
     deterministic: bool = False  # paper Table 5 ablation: edges from positions alone
     dense_mask_max_n: int = Field(4096, ge=16)  # above this N, attention goes in query chunks
     # training candidates (lato2.tvae.candidates)

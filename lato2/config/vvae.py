@@ -27,6 +27,8 @@ _VVAE_TRAIN = TrainConfig(
 
 
 class VVAEConfig(Section):
+    # the skip reads the latent token before the decoder's transformer (VVAE.skip_norm)
+    RETIRED = {"skip_source": "latent"}
     # encoder: PointNet -> scatter-mean into the fine grid -> strided residual blocks
     point_width: int = Field(32, ge=4)  # PointNet hidden width
     enc_base_channels: int = Field(8, ge=4)  # channels at the fine grid
@@ -52,9 +54,6 @@ class VVAEConfig(Section):
     cross_heads: int = Field(4, ge=1)
     # every decoder voxel also reads its ancestor latent token + its position in that cell
     latent_skip: bool = True
-    # what the skip reads: the latent-transformer output ("context") or the latent token
-    # before it ("latent"), so the decoder's attention cannot blur the per-cell code
-    skip_source: Literal["context", "latent"] = "latent"
     prune_threshold: float = Field(0.5, gt=0, lt=1)
     # per-level thresholds, latent level first; () = prune_threshold everywhere. The stage
     # fills them by F1 on `calibrate_meshes` train meshes (lato2/vvae/calibrate.py)

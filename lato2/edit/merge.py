@@ -23,7 +23,6 @@ to change in the kept faces.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -34,28 +33,12 @@ from lato2.mesh.intersect import self_intersecting_mask
 from lato2.mesh.manifold import chained_pairs, corner_fans, edge_groups
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
-from lato2.nn.io import load_checked
-from lato2.tflow.connect import connect_edges, face_config, load_tflow
-from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats
+from lato2.tflow.connect import TopologyModels, connect_edges, face_config
 from lato2.topology.close import close_holes, polygon_edge_keys
 from lato2.topology.faces import recover_faces
 from lato2.topology.fans import centre_fans
 from lato2.topology.fill import clean_fills
 from lato2.topology.repair import repair
-from lato2.tvae.model import TVAE
-
-
-@dataclass(frozen=True)
-class Models:
-    tflow: TFlow
-    stats: LatentStats
-    tvae: TVAE
-
-    @classmethod
-    def load(cls, tflow_dir: str | Path, tvae_dir: str | Path) -> Models:
-        tflow, stats = load_tflow(tflow_dir)
-        return cls(tflow, stats, load_checked(tvae_dir, TVAE))
 
 
 @dataclass(frozen=True)
@@ -296,7 +279,7 @@ def regenerate(
     vertices: np.ndarray,
     kept: list[np.ndarray],
     junction: np.ndarray,
-    models: Models,
+    models: TopologyModels,
     params: Params,
     steps: int | None = None,
     seed: int | None = None,
@@ -314,16 +297,13 @@ def regenerate(
     known = kept_mesh.edges()
     centre, scale = bbox_transform(v, key)
     x = np.clip((v - centre) / scale, -0.5, 0.5)
-    pred = connect_edges(
-        x, models.tflow, models.stats, models.tvae, params, steps, seed, key=key,
-        hold=(~junction, known),
-    )  # fmt: skip
+    pred = connect_edges(x, models, params, steps, seed, key=key, hold=(~junction, known))
     e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
     near = junction[e[:, 0]] | junction[e[:, 1]]
     edges = np.concatenate([known, e[near]])
     probs = np.concatenate([np.ones(len(known), np.float32), p[near]])
     edges, first = np.unique(edges, axis=0, return_index=True)
-    topo = face_config(params, models.tflow)
+    topo = face_config(params, models.flow)
     cand = recover_faces(x, edges, probs[first], topo.max_face_sides, topo)
     new = add_faces(n, kept, [np.asarray(c, np.int64) for c in cand], junction, bridge)
     fill: list[np.ndarray] = []

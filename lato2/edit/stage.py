@@ -15,7 +15,7 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.edit.io import save_marked
-from lato2.edit.merge import Edit, Models
+from lato2.edit.merge import Edit
 from lato2.edit.quality import boundary_edges, stretched_faces
 from lato2.edit.region import median_edge_length, transition_faces
 from lato2.edit.selection import (
@@ -31,6 +31,7 @@ from lato2.mesh.intersect import self_intersecting_faces
 from lato2.mesh.io import MeshFormatError, load_mesh
 from lato2.mesh.points import MESH_FORMATS
 from lato2.mesh.polymesh import PolyMesh
+from lato2.tflow.connect import load_topology_models
 
 
 def check_output(out: str | Path) -> Path:
@@ -98,7 +99,7 @@ def stitch_files(
         raise ValueError(f"--align must be one of {', '.join(ALIGNS)}, got {align!r}")
     read = [read_welded(p) for p in inputs]
     meshes = [m for m, _ in read]
-    models = Models.load(tflow_dir, tvae_dir)
+    models = load_topology_models(tflow_dir, tvae_dir)
     report = _write(out, stitch(meshes, models, params, align, keep_internal, steps, seed))
     return {**report, "merged_vertices": sum(len(inv) - m.num_vertices for m, inv in read)}
 
@@ -146,7 +147,7 @@ def transform_file(
     sel = np.zeros(mesh.num_vertices, bool)
     sel[inv[select_vertices(select, mesh.vertices[inv])]] = True  # ids: are the file's own
     require_split(sel, select)  # merged vertices can make a partial selection whole
-    models = Models.load(tflow_dir, tvae_dir)
+    models = load_topology_models(tflow_dir, tvae_dir)
     edit = transform_part(mesh, sel, models, params, rot, shift, steps, seed)
     report = transform_report(mesh, edit, naive(mesh, sel, rotate=rot, translate=shift),
                               transition_faces(mesh, sel))  # fmt: skip

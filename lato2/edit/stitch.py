@@ -18,7 +18,7 @@ from dataclasses import replace
 import numpy as np
 
 from lato2.config import Params
-from lato2.edit.merge import Edit, Models, regenerate
+from lato2.edit.merge import Edit, regenerate
 from lato2.edit.quality import boundary_edges, components_touching
 from lato2.edit.region import (
     concat,
@@ -30,6 +30,7 @@ from lato2.edit.region import (
 )
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.polymesh import PolyMesh
+from lato2.tflow.connect import TopologyModels
 
 ALIGNS = ("auto", "none", "bbox")
 
@@ -72,7 +73,7 @@ def align_meshes(meshes: Sequence[PolyMesh], align: str) -> list[PolyMesh]:
 
 def stitch(
     meshes: Sequence[PolyMesh],
-    models: Models,
+    models: TopologyModels,
     params: Params,
     align: str = "auto",
     keep_internal: bool = False,

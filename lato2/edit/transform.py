@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from lato2.config import Params
-from lato2.edit.merge import Edit, Models, regenerate
+from lato2.edit.merge import Edit, regenerate
 from lato2.edit.region import face_corners, polygons_of, transition_faces
 from lato2.mesh.polymesh import PolyMesh
+from lato2.tflow.connect import TopologyModels
 
 
 def rotation_matrix(axis: int, degrees: float) -> np.ndarray:
@@ -45,7 +46,7 @@ def naive(mesh: PolyMesh, selected: np.ndarray, **move: object) -> PolyMesh:
 def transform_part(
     mesh: PolyMesh,
     selected: np.ndarray,
-    models: Models,
+    models: TopologyModels,
     params: Params,
     rotate: tuple[int, float] | None = None,
     translate: np.ndarray | None = None,

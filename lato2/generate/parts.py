@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from lato2.config import Params
-from lato2.edit.merge import Models as EditModels
 from lato2.edit.stitch import stitch
 from lato2.generate.pipeline import Generated, Models, finish_surface, sample_vertices
 from lato2.grid import voxelize
@@ -103,7 +102,7 @@ def generate_parts(
         raise ValueError(f"--part-connect must be one of {', '.join(CONNECT)}, got {connect!r}")
     say = report or (lambda _: None)
     t0 = time.perf_counter()
-    res = models.vflow.config.latent_res
+    res = models.vertex.flow.config.latent_res
     cells = PointStructure(sampler.dilation)(np.asarray(points, np.float32), res)
     label = partition_cells(cells, parts)
     pieces, frames = [], []
@@ -114,23 +113,24 @@ def generate_parts(
             raise ValueError(f"part {j}: {int(inside.sum())} condition points; need 16")
         nrm = None if normals is None else normals[inside]
         local = frame.to_part(points[inside])
-        v = sample_vertices(local, nrm, num_vertices, models, params, sampler, f"{key}/part{j}")
+        v = sample_vertices(models.vertex, params.generate, sampler, local, nrm, num_vertices,
+                            f"{key}/part{j}")  # fmt: skip
         say(f"part {j + 1}/{parts}: {int((label == j).sum())} cells, {len(v)} vertices")
         pieces.append(v)
         frames.append(frame)
-    tf = (models.tflow, models.tflow_stats, models.tvae)
+    tm = models.topology
     if connect == "union":
         v = np.concatenate([f.from_part(p) for f, p in zip(frames, pieces, strict=True)])
         v = np.clip(v, -0.5, 0.5)  # a part's decoding may reach just past its box
-        same = models.tflow.config.cg_res == res
-        mesh = connect_loaded(v, *tf, params, None, sampler.seed,
-                              structure=cells if same else None, key=key)  # fmt: skip
+        same = tm.flow.config.cg_res == res
+        structure = cells if same else None
+        mesh = connect_loaded(v, tm, params, seed=sampler.seed, structure=structure, key=key)
     else:
         meshes = []
         for j, (f, p) in enumerate(zip(frames, pieces, strict=True)):
-            m = connect_loaded(p, *tf, params, None, sampler.seed, key=f"{key}/part{j}")
+            m = connect_loaded(p, tm, params, seed=sampler.seed, key=f"{key}/part{j}")
             meshes.append(m.with_vertices(f.from_part(m.vertices)))
-        mesh = stitch(meshes, EditModels(*tf), params, "none", seed=sampler.seed).mesh
+        mesh = stitch(meshes, tm, params, "none", seed=sampler.seed).mesh
     mesh = finish_surface(mesh, params, points, normals)
     say(f"parts joined ({connect}): {mesh.num_vertices} vertices, {mesh.num_faces} faces")
     return Generated(mesh, cells, {"parts": time.perf_counter() - t0})

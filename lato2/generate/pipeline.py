@@ -18,31 +18,24 @@ from pathlib import Path
 import numpy as np
 
 from lato2.config import Params
-from lato2.data.latent_stats import LatentStats
+from lato2.config.generate import GenerateConfig
 from lato2.generate.refine import close_surface, refine_vertices
 from lato2.mesh.manifold import make_edge_manifold
 from lato2.mesh.polymesh import PolyMesh
-from lato2.nn.io import load_checked
-from lato2.tflow.connect import connect_loaded, load_tflow
-from lato2.tflow.model import TFlow
-from lato2.tvae.model import TVAE
-from lato2.vflow.model import VFlow
-from lato2.vflow.sample import Sampler, generate_vertices, load_vflow
+from lato2.tflow.connect import TopologyModels, connect_loaded, load_topology_models
+from lato2.vflow.sample import Sampler, VertexModels, generate_vertices, load_vertex_models
 from lato2.vflow.structure import PointStructure, StructureFn
-from lato2.vvae.model import VVAE
 
 MODEL_DIRS = ("vvae", "tvae", "vflow", "tflow")
 MIN_VERTICES = 4  # a closed polyhedron needs four
 
 
-@dataclass
+@dataclass(frozen=True)
 class Models:
-    vvae: VVAE
-    tvae: TVAE
-    vflow: VFlow
-    vflow_stats: LatentStats
-    tflow: TFlow
-    tflow_stats: LatentStats
+    """The four trained models, as the two halves of generation use them."""
+
+    vertex: VertexModels
+    topology: TopologyModels
 
 
 def load_models(directory: str | Path) -> Models:
@@ -52,12 +45,8 @@ def load_models(directory: str | Path) -> Models:
     missing = [d for d in MODEL_DIRS if not (root / d / "model.json").is_file()]
     if missing:
         raise FileNotFoundError(f"{root}: no trained {', '.join(missing)} (model.json missing)")
-    vflow, vstats = load_vflow(root / "vflow")
-    tflow, tstats = load_tflow(root / "tflow")
-    vvae = load_checked(root / "vvae", VVAE)
-    if vvae.config.latent_channels != vflow.config.latent_channels:
-        raise ValueError(f"{root}: the V-Flow and the V-VAE disagree on latent channels")
-    return Models(vvae, load_checked(root / "tvae", TVAE), vflow, vstats, tflow, tstats)
+    vertex = load_vertex_models(root / "vflow", root / "vvae")
+    return Models(vertex, load_topology_models(root / "tflow", root / "tvae"))
 
 
 @dataclass
@@ -69,7 +58,8 @@ class Generated:
 
 def max_vertices(structure: np.ndarray, models: Models) -> int:
     """The most vertices a decoding on S can hold: one per fine cell (clustering)."""
-    return len(structure) * (models.vvae.fine_res // models.vvae.latent_res) ** 3
+    vvae = models.vertex.vae
+    return len(structure) * (vvae.fine_res // vvae.latent_res) ** 3
 
 
 class TooFewVertices(ValueError):
@@ -101,7 +91,7 @@ def generate(
     t0 = time.perf_counter()
     fn = structure_fn or PointStructure(sampler.dilation)
     src = points if structure_points is None else structure_points
-    cells = fn(np.asarray(src, np.float32), models.vflow.config.latent_res)
+    cells = fn(np.asarray(src, np.float32), models.vertex.flow.config.latent_res)
     top = max_vertices(cells, models)
     if not MIN_VERTICES <= num_vertices <= top:
         raise ValueError(
@@ -111,18 +101,19 @@ def generate(
     seconds["structure"] = time.perf_counter() - t0
     say(f"structure S: {len(cells)} cells ({seconds['structure']:.2f} s)")
     t0 = time.perf_counter()
-    v = sample_vertices(points, normals, num_vertices, models, params, sampler, key, cells)
+    v = sample_vertices(models.vertex, params.generate, sampler, points, normals, num_vertices,
+                        key, cells)  # fmt: skip
     v = v.astype(np.float32)
     seconds["vertices"] = time.perf_counter() - t0
     say(f"V-Flow + V-VAE: {len(v)} vertices ({seconds['vertices']:.2f} s)")
     if len(v) < 3:
         raise TooFewVertices(v)
     t0 = time.perf_counter()
-    same_grid = models.tflow.config.cg_res == models.vflow.config.latent_res
+    same_grid = models.topology.flow.config.cg_res == models.vertex.flow.config.latent_res
+    structure = cells if same_grid else None
     mesh = connect_loaded(
-        v, models.tflow, models.tflow_stats, models.tvae, params, None, sampler.seed,
-        structure=cells if same_grid else None, key=key,
-    )  # fmt: skip
+        v, models.topology, params, seed=sampler.seed, structure=structure, key=key
+    )
     mesh = finish_surface(mesh, params, points, normals)
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
@@ -130,22 +121,21 @@ def generate(
 
 
 def sample_vertices(
+    models: VertexModels,
+    g: GenerateConfig,
+    sampler: Sampler,
     points: np.ndarray,
     normals: np.ndarray | None,
     num_vertices: int,
-    models: Models,
-    params: Params,
-    sampler: Sampler,
     key: str,
     cells: np.ndarray | None = None,
 ) -> np.ndarray:
     """The vertex half of generation: the V-Flow + V-VAE vertices on S ``cells`` (None: the
     condition's occupied cells), refined toward the count and the surface
     (`refine_vertices`). Part-wise generation runs it per part, in the part's frame."""
-    g = params.generate
     _, _, v = generate_vertices(
-        models.vflow, models.vvae, models.vflow_stats, points, normals, num_vertices,
-        sampler, key, cells=cells, oversample=g.vertex_oversample,
+        models, points, normals, num_vertices, sampler, key, cells=cells,
+        oversample=g.vertex_oversample,
     )  # fmt: skip
     return refine_vertices(v, num_vertices, points, g, sampler.count_decode, normals)
 

@@ -210,10 +210,7 @@ def refine_vertices(
     # a plane fitted near the cube's faces can carry a vertex just past them (seen on a dev
     # mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
     v = np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
-    return spread(
-        v, points, normals, cfg.spread_iterations, cfg.spread_step, cfg.spread_neighbours,
-        cfg.snap_neighbours,
-    )  # fmt: skip
+    return spread(v, points, normals, cfg.spread_iterations, snap_neighbours=cfg.snap_neighbours)
 
 
 def sheet_rim(

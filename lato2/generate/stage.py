@@ -131,13 +131,14 @@ def evaluate_tables(
     their `EVALUATE_HEADLINE` to ``metrics.json`` beside it."""
     say = report or log.info
     store, models = open_store(store_path), load_models(models_dir)
+    tm = models.topology
     idx = chosen_meshes(store, params.generate.split, params.generate.max_meshes)
     gen = json.loads((Path(generated) / SCORES_FILE).read_text())
     if [m["id"] for m in gen["per_mesh"]] != [store.ids[i] for i in idx]:
         raise ValueError(f"{generated}: generated for other meshes than generate.* selects now")
     tables: dict[str, Any] = {"split": params.generate.split, "num_meshes": len(idx)}
     with torch_threads(params.generate.num_threads):
-        v = vvae_eval.mean_scores(vvae_eval.evaluate_meshes(models.vvae, store, idx))
+        v = vvae_eval.mean_scores(vvae_eval.evaluate_meshes(models.vertex.vae, store, idx))
         tables["table1_vvae"] = {k: float(v[k]) for k in ("cd_l1", "hd", "vertex_f1")}
         say("table 1 (V-VAE) done")
         tables["table2_generation"] = {
@@ -147,11 +148,11 @@ def evaluate_tables(
         tables["quality"] = gen["quality"]  # each output's report, beside the truth's and Poisson's
         rows: dict[str, dict[str, float]] = {}
         rows["gt_tvae"] = _surface_row(
-            tvae_eval.mean_scores(tvae_eval.evaluate_meshes(models.tvae, store, idx, params))
+            tvae_eval.mean_scores(tvae_eval.evaluate_meshes(tm.vae, store, idx, params))
         )
-        for name, vvae in (("gt_tflow", None), ("vvae_tflow", models.vvae)):
+        for name, vvae in (("gt_tflow", None), ("vvae_tflow", models.vertex.vae)):
             res = tflow_eval.evaluate_meshes(
-                models.tflow, models.tvae, models.tflow_stats, store, idx, params, vvae=vvae
+                tm.flow, tm.vae, tm.stats, store, idx, params, vvae=vvae
             )
             rows[name] = _surface_row(tvae_eval.mean_scores(res))
             say(f"table 5 row {name} done")
@@ -175,9 +176,7 @@ def count_control(
             got = [int(m["generated"]) for m in gen["per_mesh"]]
             req = [int(m["requested"]) for m in gen["per_mesh"]]
         else:
-            res = vflow_eval.evaluate_meshes(
-                models.vflow, models.vvae, models.vflow_stats, store, idx, sampler, s
-            )
+            res = vflow_eval.evaluate_meshes(models.vertex, store, idx, sampler, s)
             got, req = [int(r["generated"]) for r in res], [int(r["requested"]) for r in res]
         counts[s] = got
         err = np.abs(np.asarray(got) - np.asarray(req)) / np.asarray(req)

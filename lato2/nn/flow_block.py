@@ -19,7 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lato2.nn.cross import CrossAttention
-from lato2.nn.layers import MLP, Attention, Rope3D, RopeAngles, zero_init
+from lato2.nn.layers import MLP, Attention, RopeAngles, zero_init
 from lato2.nn.masks import AttnMask, KeyPaddingMask
 
 
@@ -51,14 +51,13 @@ class FlowBlock(nn.Module):
         context: Tensor,
         mask: AttnMask | None = None,
         context_mask: KeyPaddingMask | None = None,
-        rope: Rope3D | None = None,
-        rope_cs: RopeAngles | None = None,
+        rope: RopeAngles | None = None,
         max_dense_n: int = 4096,
     ) -> Tensor:
         """``x [B,N,D]``, ``cond [B,cond_dim]``, ``context [B,M,Dc]``; ``mask`` for the
         self-attention, ``context_mask`` for the context's padding."""
         sh1, sc1, g1, sh2, sc2, g2 = self.ada(F.silu(cond))[:, None].chunk(6, dim=-1)
         h = self.norm1(x) * (1 + sc1) + sh1
-        x = x + g1 * self.attn(h, mask, rope, rope_cs, max_dense_n)
+        x = x + g1 * self.attn(h, mask, rope, max_dense_n)
         x = x + self.cross(self.norm2(x), context, context_mask, max_dense_n)
         return x + g2 * self.mlp(self.norm3(x) * (1 + sc2) + sh2)

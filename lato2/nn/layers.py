@@ -7,6 +7,7 @@ conditioning vector (adaLN, zero-initialised so a conditioned block starts as th
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -14,7 +15,25 @@ from torch import Tensor, nn
 
 from lato2.nn.masks import AttnMask, NeighbourMask
 
-RopeAngles = tuple[Tensor, Tensor]  # cos, sin from `Rope3D.angles`
+
+@dataclass(frozen=True)
+class RopeAngles:
+    """The rotation of one batch's positions (`Rope3D.angles`): cos, sin ``[B,1,N,3,half]``.
+    Computed once per forward pass and applied to every block's queries and keys."""
+
+    cos: Tensor
+    sin: Tensor
+
+    def rotate(self, x: Tensor) -> Tensor:
+        """``x [B,H,N,D]`` with each axis's slice of the first ``6 * half`` channels rotated
+        by its angle; the rest pass through."""
+        half = self.cos.shape[-1]
+        n_rot = 6 * half
+        xr = x[..., :n_rot].unflatten(-1, (3, 2, half))
+        x1, x2 = xr[..., 0, :], xr[..., 1, :]
+        c, s = self.cos, self.sin
+        rot = torch.stack([x1 * c - x2 * s, x1 * s + x2 * c], dim=-2)
+        return torch.cat([rot.flatten(-3).to(x.dtype), x[..., n_rot:]], dim=-1)
 
 
 class FourierEmbed(nn.Module):
@@ -56,17 +75,9 @@ class Rope3D(nn.Module):
         self.register_buffer("inv_freq", inv, persistent=False)
 
     def angles(self, pos: Tensor) -> RopeAngles:
-        """cos, sin of shape ``[B,1,N,3,half]`` for integer positions ``[B,N,3]``."""
+        """The rotation for integer positions ``[B,N,3]``."""
         ang = pos.to(self.inv_freq.dtype)[..., None] * self.inv_freq
-        return ang.cos()[:, None], ang.sin()[:, None]
-
-    def forward(self, x: Tensor, cs: RopeAngles) -> Tensor:
-        cos, sin = cs
-        n_rot = 6 * self.half
-        xr = x[..., :n_rot].unflatten(-1, (3, 2, self.half))
-        x1, x2 = xr[..., 0, :], xr[..., 1, :]
-        rot = torch.stack([x1 * cos - x2 * sin, x1 * sin + x2 * cos], dim=-2)
-        return torch.cat([rot.flatten(-3).to(x.dtype), x[..., n_rot:]], dim=-1)
+        return RopeAngles(ang.cos()[:, None], ang.sin()[:, None])
 
 
 def attend(q: Tensor, k: Tensor, v: Tensor, mask: AttnMask | None, max_dense_n: int) -> Tensor:
@@ -174,15 +185,14 @@ class Attention(nn.Module):
         self,
         x: Tensor,
         mask: AttnMask | None,
-        rope: Rope3D | None = None,
-        rope_cs: RopeAngles | None = None,
+        rope: RopeAngles | None = None,
         max_dense_n: int = 4096,
     ) -> Tensor:
         b, n, _ = x.shape
         q, k, v = self.qkv(x).view(b, n, 3, self.heads, self.head_dim).permute(2, 0, 3, 1, 4)
         q, k = scaled_queries(self.q_norm(q), self.log_scale), self.k_norm(k)
-        if rope is not None and rope_cs is not None:
-            q, k = rope(q, rope_cs), rope(k, rope_cs)
+        if rope is not None:
+            q, k = rope.rotate(q), rope.rotate(k)
         o = attend(q, k, v, mask, max_dense_n)
         return self.out(o.transpose(1, 2).reshape(b, n, -1))
 
@@ -222,17 +232,16 @@ class Block(nn.Module):
         self,
         x: Tensor,
         mask: AttnMask | None,
-        rope: Rope3D | None = None,
-        rope_cs: RopeAngles | None = None,
+        rope: RopeAngles | None = None,
         cond: Tensor | None = None,
         max_dense_n: int = 4096,
     ) -> Tensor:
         if self.ada is None:
-            x = x + self.attn(self.norm1(x), mask, rope, rope_cs, max_dense_n)
+            x = x + self.attn(self.norm1(x), mask, rope, max_dense_n)
             return x + self.mlp(self.norm2(x))
         if cond is None:
             raise ValueError("this block is conditioned (adaLN): pass cond [B,cond_dim]")
         sh1, sc1, g1, sh2, sc2, g2 = self.ada(F.silu(cond))[:, None].chunk(6, dim=-1)
         h = self.norm1(x) * (1 + sc1) + sh1
-        x = x + g1 * self.attn(h, mask, rope, rope_cs, max_dense_n)
+        x = x + g1 * self.attn(h, mask, rope, max_dense_n)
         return x + g2 * self.mlp(self.norm2(x) * (1 + sc2) + sh2)

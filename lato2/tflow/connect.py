@@ -1,5 +1,5 @@
 """`lato2 connect`: a mesh for a bare vertex set, and the calls that generation and editing
-share (`connect_loaded`, `connect_edges`, `predict_edges`, `load_tflow`).
+share (`TopologyModels`, `connect_loaded`, `connect_edges`, `decode_sample`).
 
 Kept apart from the training stage so that it imports only what inference needs (no zarr,
 matplotlib, pymeshlab or the trainer): the command is then mostly its own work.
@@ -8,11 +8,12 @@ matplotlib, pymeshlab or the trainer): the command is then mostly its own work.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
+from lato2.flow.trained import TrainedFlow, load_trained
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
@@ -33,24 +34,13 @@ def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
     return load_checked(directory, TFlow), LatentStats.load(directory)
 
 
-def predict_edges(
-    tflow: TFlow,
-    tvae: TVAE,
-    stats: LatentStats,
-    vertices: np.ndarray,
-    occupancy: np.ndarray | None,
-    steps: int,
-    rescale: float,
-    seed: int,
-    key: str,
-    hold: tuple[np.ndarray, np.ndarray] | None = None,
-) -> PairScores:
-    """Edges for a bare vertex set: T-Flow latent (``hold``: the latents of a known part,
-    see `sample_topology`), then the T-VAE decoder. With ``tflow.face_weak_prob`` set, the
-    decoded edges carry the flow's own pair weights instead of the T-VAE's probabilities
-    (`flow_probs`)."""
-    s = sample_topology(tflow, stats, vertices, occupancy, steps, rescale, seed, key, tvae, hold)
-    return decode_sample(tflow, tvae, vertices, s)
+TopologyModels = TrainedFlow[TFlow, TVAE]
+"""The topology half's trained models: the T-Flow, its latent statistics and the T-VAE that
+decodes its latents into edges (what `lato2 connect`, generation and editing load)."""
+
+
+def load_topology_models(tflow_dir: str | Path, tvae_dir: str | Path) -> TopologyModels:
+    return load_trained(TFlow, tflow_dir, TVAE, tvae_dir)
 
 
 def decode_sample(
@@ -99,36 +89,25 @@ def connect(
     """A polygon mesh for a bare vertex set ``[N,3]`` already in [-0.5, 0.5]: the T-Flow
     samples a latent (c_g from the vertices' own coarse cells), the T-VAE decoder gives edges,
     face recovery gives polygons."""
-    tflow, stats = load_tflow(tflow_dir)
-    tvae = load_checked(tvae_dir, TVAE)
-    return connect_loaded(vertices, tflow, stats, tvae, params, steps, seed)
+    models = load_topology_models(tflow_dir, tvae_dir)
+    return connect_loaded(vertices, models, params, steps=steps, seed=seed)
 
 
 def connect_loaded(
-    vertices: np.ndarray,
-    tflow: TFlow,
-    stats: LatentStats,
-    tvae: TVAE,
-    params: Params,
-    steps: int | None = None,
-    seed: int | None = None,
-    structure: np.ndarray | None = None,
-    key: str = "connect",
+    vertices: np.ndarray, models: TopologyModels, params: Params, **options: Any
 ) -> PolyMesh:
-    """`connect` with loaded models; ``structure`` (cells at ``cg_res``) is c_g's S, by
-    default the vertices' own cells (generation passes the condition's S)."""
+    """`connect` with loaded models: `connect_edges` (``options`` are its keywords), then
+    face recovery."""
     v = np.asarray(vertices, np.float64)
-    pred = connect_edges(vertices, tflow, stats, tvae, params, steps, seed, structure, key)
+    pred = connect_edges(vertices, models, params, **options)
     e, p = pred.edges.cpu().numpy(), pred.probs.cpu().numpy()
-    topo = face_config(params, tflow)
+    topo = face_config(params, models.flow)
     return PolyMesh.from_polygons(v, recover_faces(v, e, p, topo.max_face_sides, topo))
 
 
 def connect_edges(
     vertices: np.ndarray,
-    tflow: TFlow,
-    stats: LatentStats,
-    tvae: TVAE,
+    models: TopologyModels,
     params: Params,
     steps: int | None = None,
     seed: int | None = None,
@@ -136,18 +115,22 @@ def connect_edges(
     key: str = "connect",
     hold: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PairScores:
-    """The decoded edges of `connect_loaded`, before face recovery; ``hold`` (editing) keeps
-    the latents of a known part (`lato2.tflow.sample.sample_topology`). It runs on the
-    caller's torch threads (the `lato2 connect` command: torch's default, every core)."""
-    cfg = tflow.config
+    """The decoded edges of a T-Flow sample, before face recovery. ``structure`` (cells at
+    ``cg_res``) is c_g's S, by default the vertices' own cells (generation passes the
+    condition's S); ``hold`` (editing) keeps the latents of a known part
+    (`lato2.tflow.sample.sample_topology`). With ``tflow.face_weak_prob`` set, the edges
+    carry the flow's own pair weights (`decode_sample`). It runs on the caller's torch
+    threads (the `lato2 connect` command: torch's default, every core)."""
+    cfg = models.flow.config
     v = np.asarray(vertices, np.float32)
     occ = None
     if cfg.cg:
         occ = structure_of(v, cfg.cg_res) if structure is None else np.asarray(structure)
-    return predict_edges(
-        tflow, tvae, stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
-        params.seed if seed is None else seed, key, hold,
+    s = sample_topology(
+        models.flow, models.stats, v, occ, cfg.steps if steps is None else steps, cfg.rescale,
+        params.seed if seed is None else seed, key, models.vae, hold,
     )  # fmt: skip
+    return decode_sample(models.flow, models.vae, v, s)
 
 
 def connect_file(

@@ -19,9 +19,9 @@ from lato2.config import Params
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store import SampleStore
 from lato2.metrics.scores import by_source as source_split
-from lato2.tflow.connect import decode_sample, face_config, predict_edges
+from lato2.tflow.connect import decode_sample, face_config
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, denoise_topology
+from lato2.tflow.sample import LatentStats, denoise_topology, sample_topology
 from lato2.tvae.evaluate import EVAL_KEYS, MeshResult, mean_scores, score_edges
 from lato2.tvae.model import TVAE
 from lato2.utils.device import to_device
@@ -66,11 +66,11 @@ def evaluate_meshes(
             v, to_gt = pos.astype(np.float32), match_cells(cells, np.asarray(item["fine_coords"]))
         occ = np.asarray(item["coarse_coords"]) if geometry else None
         if denoise_t is None:
-            pred = predict_edges(tflow, tvae, stats, v, occ, steps, cfg.rescale, seed, item["id"])
+            s = sample_topology(tflow, stats, v, occ, steps, cfg.rescale, seed, item["id"], tvae)
         else:
             edges = np.asarray(item["edges"], np.int64)
             s = denoise_topology(tflow, stats, v, occ, edges, denoise_t, seed, item["id"], tvae)
-            pred = decode_sample(tflow, tvae, v, s)
+        pred = decode_sample(tflow, tvae, v, s)
         r = score_edges(
             pred, item, scoring, tvae.config.recover_max_degree, vertices=v, to_gt=to_gt
         )

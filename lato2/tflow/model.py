@@ -123,7 +123,7 @@ class TFlow(nn.Module):
             mask = None if bool(valid.all()) else KeyPaddingMask(valid)
         cs = self.rope.angles(ij) if self.rope is not None else None
         for blk in self.blocks:
-            x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
+            x = blk(x, cond, ctx, mask, ctx_mask, cs, c.dense_mask_max_n)
             if self.pooled is not None:
                 x = (x - token_mean(x, valid)).masked_fill(pad, 0.0)
         x = F.layer_norm(x, x.shape[-1:])

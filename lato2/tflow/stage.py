@@ -27,7 +27,7 @@ from lato2.tflow.evaluate import by_source, evaluate_meshes, split_by_size
 from lato2.tflow.loss import loss_fn
 from lato2.tflow.model import TFlow
 from lato2.tflow.sample import LatentStats
-from lato2.train.latent_stage import train_on_latents
+from lato2.train.latent_stage import LatentStage, require_same, store_latent_res
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.tvae.evaluate import mean_scores
@@ -38,6 +38,8 @@ from lato2.utils.atomic import write_bytes, write_json
 from lato2.utils.scores_file import write_scores
 from lato2.utils.threads import torch_threads
 from lato2.vvae.model import VVAE
+
+log = logging.getLogger(__name__)
 
 # sampled, from the true latent at t = 0.05 (does the flow read z_t?) and the kNN-4 graph; the
 # rest (synthetic / real and large meshes apart, ball pivoting): scores.json. Only keys that
@@ -50,38 +52,20 @@ HEADLINE = {
 }
 PLOT_FILE = "val_wireframes.png"
 ZT_PROBE = 0.05  # the reference's noise level: near the data end, the answer is in z_t
-log = logging.getLogger(__name__)
 
 
 def _check(params: Params, store: SampleStore, tvae: TVAE) -> None:
     cfg = params.tflow
-    if cfg.latent_dim != tvae.config.latent_dim:
-        raise ValueError(
-            f"tflow.latent_dim {cfg.latent_dim} != the T-VAE's latent_dim {tvae.config.latent_dim}"
-        )
+    require_same({
+        "tflow.latent_dim, the T-VAE's": (cfg.latent_dim, tvae.config.latent_dim),
+        "tflow.cg_res, the store's grid.latent_res": (cfg.cg_res, store_latent_res(store)),
+    })  # fmt: skip
     if cfg.parametrisation == "sketch" and not (
         tvae.config.offset_sketch and tvae.config.sketch_solve_k
     ):
         raise ValueError(
             "tflow.parametrisation 'sketch' needs a T-VAE with offset_sketch and sketch_solve_k > 0"
         )
-    res = store.params.get("grid", {}).get("latent_res")
-    if res != cfg.cg_res:
-        raise ValueError(f"tflow.cg_res {cfg.cg_res} != the store's grid.latent_res {res}")
-
-
-def train_tflow(
-    latents_path: str | Path,
-    store_path: str | Path,
-    tvae_dir: str | Path,
-    out: str | Path,
-    params: Params,
-) -> dict[str, Any]:
-    """Train (or resume) the T-Flow on the train split's cached latents; val metrics."""
-    return train_on_latents(
-        latents_path, store_path, tvae_dir, out, params, TVAE, params.tflow.num_threads,
-        _check, _train,
-    )  # fmt: skip
 
 
 def _train(store: SampleStore, latents: LatentStore, tvae: TVAE, out: Path, params: Params) -> dict:
@@ -104,14 +88,7 @@ def _train(store: SampleStore, latents: LatentStore, tvae: TVAE, out: Path, para
         data.skipped,
     )
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
-    result = fit_stage(
-        TFlow(cfg),
-        data,
-        loss_fn,
-        cfg.train,
-        out,
-        collate_fn=collate_packs(cfg.cg_res),
-    )
+    result = fit_stage(TFlow(cfg), data, loss_fn, cfg.train, out, collate_packs(cfg.cg_res))
     if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     stats.save(out)
@@ -122,6 +99,10 @@ def _train(store: SampleStore, latents: LatentStore, tvae: TVAE, out: Path, para
     shown = [results[val.index(i)] for i in plot_indices(store, val, cfg.plot_meshes)]
     write_bytes(out / PLOT_FILE, wireframe_png(shown))
     return metrics
+
+
+train_tflow = LatentStage(TVAE, lambda p: p.tflow.num_threads, _check, _train)
+"""Train (or resume) the T-Flow on the train split's cached latents; val metrics."""
 
 
 def reference_scores(

@@ -5,6 +5,6 @@ the surface repair after it that generation and editing share (``repair``, ``fan
 This package imports no model code; the T-VAE's pair decoding lives in `lato2.tvae`.
 """
 
-from lato2.topology.faces import recover_faces, recover_mesh, write_recovered
+from lato2.topology.faces import recover_faces, write_recovered
 
-__all__ = ["recover_faces", "recover_mesh", "write_recovered"]
+__all__ = ["recover_faces", "write_recovered"]

@@ -42,14 +42,45 @@ MIN_GAP_SIDES = 3
 GAP_FOLD_COS = -0.5
 
 
-def recover_candidates(
+def fill_gaps(x: np.ndarray, g: Graph, chosen: Candidates, max_face_sides: int) -> Candidates:
+    """Add the gap orbits (``free_orbits``): the sure ones first, pass after pass, since each
+    face added removes gaps and so makes more vertices single-gap; then the rest at once."""
+    for _ in range(GAP_PASSES):
+        more, sure = free_orbits(
+            x, g, chosen, max_face_sides, MAX_NGON_NONPLANARITY, MIN_GAP_SIDES, GAP_FOLD_COS
+        )
+        if not len(more):
+            break
+        take = sure if sure.any() else np.ones(len(more), bool)
+        chosen = orient(Candidates.concat([chosen, more.subset(np.flatnonzero(take))]), x)
+    return chosen
+
+
+def recover_faces(
     vertices: np.ndarray,
     edges: np.ndarray,
     edge_prob: np.ndarray | None = None,
     max_face_sides: int = 4,
     cfg: TopoConfig | None = None,
-) -> Candidates:
-    """Selected, oriented faces as flat ``Candidates`` (see ``recover_faces``)."""
+) -> list[list[int]]:
+    """Polygon faces of the graph ``(vertices, edges)``, consistently wound where possible.
+
+    1. Candidates: 3-cycles (not the outline of a flattened fan) and chordless 4-cycles.
+    2. Each scores by its share of corners that are wedges of a rotation system (+ edge
+       probability, planarity); greedy selection keeps an edge in at most two faces and a
+       wedge in at most one. Cycles with few wedge corners (``SURE_WEDGE_FRACTION``)
+       wait until step 4.
+    3. Gap faces: the free half-edges the wound faces leave close into orbits (``ngons``);
+       simple, near-planar ones up to ``max_face_sides`` that do not fold over their
+       neighbours become faces (n-gons, and triangles/quads the wedge test missed).
+    4. The doubtful cycles of step 2 where they still fit, and step 3 again.
+    5. In a triangle mesh (few quads), outlines made of triangle edges stay open (``holes``).
+
+    ``edge_prob`` [E] (optional) ranks competing cycles, and an edge below
+    ``cfg.weak_edge_prob`` is no chord and no rotation neighbour, so an improbable diagonal
+    cannot split a quad. ``cfg.max_face_sides`` is the pipeline's setting; this function's
+    own default of 4 gives triangles and quads only.
+    """
     cfg = cfg or TopoConfig()
     if max_face_sides < 3:
         raise ValueError(f"max_face_sides must be >= 3, got {max_face_sides}")
@@ -90,76 +121,14 @@ def recover_candidates(
     if len(late):
         chosen = orient(Candidates.concat([chosen, cands.subset(late)]), x)
         chosen = fill_gaps(x, strong, chosen, max_face_sides)
-    return drop_holes(chosen, g.num_vertices) if tri_mesh else chosen
+    return (drop_holes(chosen, g.num_vertices) if tri_mesh else chosen).polygons()
 
 
-def fill_gaps(x: np.ndarray, g: Graph, chosen: Candidates, max_face_sides: int) -> Candidates:
-    """Add the gap orbits (``free_orbits``): the sure ones first, pass after pass, since each
-    face added removes gaps and so makes more vertices single-gap; then the rest at once."""
-    for _ in range(GAP_PASSES):
-        more, sure = free_orbits(
-            x, g, chosen, max_face_sides, MAX_NGON_NONPLANARITY, MIN_GAP_SIDES, GAP_FOLD_COS
-        )
-        if not len(more):
-            break
-        take = sure if sure.any() else np.ones(len(more), bool)
-        chosen = orient(Candidates.concat([chosen, more.subset(np.flatnonzero(take))]), x)
-    return chosen
-
-
-def recover_faces(
-    vertices: np.ndarray,
-    edges: np.ndarray,
-    edge_prob: np.ndarray | None = None,
-    max_face_sides: int = 4,
-    cfg: TopoConfig | None = None,
-) -> list[list[int]]:
-    """Polygon faces of the graph ``(vertices, edges)``, consistently wound where possible.
-
-    1. Candidates: 3-cycles (not the outline of a flattened fan) and chordless 4-cycles.
-    2. Each scores by its share of corners that are wedges of a rotation system (+ edge
-       probability, planarity); greedy selection keeps an edge in at most two faces and a
-       wedge in at most one. Cycles with few wedge corners (``SURE_WEDGE_FRACTION``)
-       wait until step 4.
-    3. Gap faces: the free half-edges the wound faces leave close into orbits (``ngons``);
-       simple, near-planar ones up to ``max_face_sides`` that do not fold over their
-       neighbours become faces (n-gons, and triangles/quads the wedge test missed).
-    4. The doubtful cycles of step 2 where they still fit, and step 3 again.
-    5. In a triangle mesh (few quads), outlines made of triangle edges stay open (``holes``).
-
-    ``edge_prob`` [E] (optional) ranks competing cycles, and an edge below
-    ``cfg.weak_edge_prob`` is no chord and no rotation neighbour, so an improbable diagonal
-    cannot split a quad. ``cfg.max_face_sides`` is the pipeline's setting; this function's
-    own default of 4 gives triangles and quads only.
-    """
-    return recover_candidates(vertices, edges, edge_prob, max_face_sides, cfg).polygons()
-
-
-def recover_mesh(
-    vertices: np.ndarray,
-    edges: np.ndarray,
-    edge_prob: np.ndarray | None = None,
-    max_face_sides: int = 4,
-    cfg: TopoConfig | None = None,
-) -> tuple[PolyMesh, PolyMesh]:
-    """(polygon mesh, fan-triangulated copy) of the recovered faces."""
-    x = np.asarray(vertices, dtype=np.float64)
-    poly = PolyMesh.from_polygons(x, recover_faces(x, edges, edge_prob, max_face_sides, cfg))
-    tris, _ = poly.triangulate()
-    return poly, PolyMesh.from_triangles(x, tris)
-
-
-def write_recovered(
-    poly_path: str | Path,
-    tri_path: str | Path,
-    vertices: np.ndarray,
-    edges: np.ndarray,
-    edge_prob: np.ndarray | None = None,
-    max_face_sides: int = 4,
-    cfg: TopoConfig | None = None,
-) -> tuple[PolyMesh, PolyMesh]:
-    """``recover_mesh``, then write the polygon OBJ (quads kept) and the triangulated OBJ."""
-    poly, tri = recover_mesh(vertices, edges, edge_prob, max_face_sides, cfg)
-    save_obj(poly_path, poly)
+def write_recovered(poly_path: str | Path, tri_path: str | Path, mesh: PolyMesh) -> PolyMesh:
+    """Write a recovered polygon mesh as OBJ (quads kept) and its fan-triangulated copy,
+    which is returned (polygon-blind tools want triangles)."""
+    tris, _ = mesh.triangulate()
+    tri = PolyMesh.from_triangles(mesh.vertices, tris)
+    save_obj(poly_path, mesh)
     save_obj(tri_path, tri)
-    return poly, tri
+    return tri

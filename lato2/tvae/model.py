@@ -28,7 +28,13 @@ from lato2.nn.posterior import INIT_LOGVAR
 from lato2.nn.vertex_embed import VertexEmbed, dequantize, quantize
 from lato2.tvae.batch import TopoBatch, collate_meshes
 from lato2.tvae.edge_head import EdgeHead
-from lato2.tvae.offset_sketch import OffsetSketch, SketchFrame, SketchReadout, sketch_frame
+from lato2.tvae.offset_sketch import (
+    SPACING_K,
+    OffsetSketch,
+    SketchFrame,
+    SketchReadout,
+    sketch_frame,
+)
 from lato2.tvae.pairs import PairScores, decode_all_pairs, decode_knn
 
 
@@ -61,7 +67,7 @@ class TVAE(nn.Module):
             _init_posterior_(self.to_latent, c.latent_dim)
             if c.offset_sketch:
                 self.sketch = OffsetSketch(
-                    c.latent_dim, c.sketch_features, c.sketch_sigma, c.sketch_radius, c.sketch_ridge
+                    c.latent_dim, c.sketch_features, c.sketch_sigma, c.sketch_radius
                 )
                 with torch.no_grad():  # z starts as the sketch alone
                     self.to_latent.weight[: c.latent_dim].zero_()
@@ -89,7 +95,7 @@ class TVAE(nn.Module):
         adj = AdjacencyMask(batch.edges, batch.batch_size, batch.num_vertices)
         x, n_max = self.enc_embed(ij), self.config.dense_mask_max_n
         for k, blk in enumerate(self.encoder):
-            x = blk(x, adj if k % 2 == 0 else full, self.rope, cs, max_dense_n=n_max)
+            x = blk(x, adj if k % 2 == 0 else full, cs, max_dense_n=n_max)
         mu, logvar = self.to_latent(self.enc_norm(x)).chunk(2, dim=-1)
         if self.sketch is not None:
             f = frame if frame is not None else self.sketch_frame(batch)
@@ -101,7 +107,7 @@ class TVAE(nn.Module):
         the offset sketch see the positions that the transformer sees."""
         c = self.config
         xq = 0.5 * dequantize(quantize(batch.coords, c.bins), c.bins)
-        return sketch_frame(xq, batch.valid, c.sketch_k, c.sketch_solve_k, c.dense_mask_max_n)
+        return sketch_frame(xq, batch.valid, SPACING_K, c.sketch_solve_k, c.dense_mask_max_n)
 
     def decode(self, z: Tensor | None, batch: TopoBatch) -> Tensor:
         """Edge-head inputs ``h [B,N,D]`` from latents (None in deterministic mode).
@@ -116,7 +122,7 @@ class TVAE(nn.Module):
         if z is not None:
             x = x + self.from_latent(z)
         for blk in self.decoder:
-            x = blk(x, full, self.rope, cs, max_dense_n=self.config.dense_mask_max_n)
+            x = blk(x, full, cs, max_dense_n=self.config.dense_mask_max_n)
         x = self.dec_norm(x)
         if not self.config.edge_coord_scale:
             return x

@@ -48,6 +48,10 @@ class SketchFrame:
     nbr_ok: Tensor  # [B,N,K] False where a mesh has fewer than K+1 vertices
 
 
+# neighbours whose mean distance is a vertex's spacing (the mesh's r is their median)
+SPACING_K = 4
+
+
 @torch.no_grad()
 def sketch_frame(x: Tensor, valid: Tensor, k_scale: int, k_atoms: int, chunk: int = 2048):
     """The `SketchFrame` of coords ``x [B,N,3]``: the ``max(k_scale, k_atoms)`` nearest

@@ -126,16 +126,9 @@ def _train_tvae(store_path: str | Path, out: str | Path, params: Params) -> dict
     def eval_fn(net: nn.Module) -> dict[str, float]:
         return mean_scores(evaluate_meshes(net, store, val, params))
 
+    loss_fn = make_loss_fn(cfg)
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
-    result = fit_stage(
-        TVAE(cfg),
-        data,
-        make_loss_fn(cfg),
-        cfg.train,
-        out,
-        collate_fn=collate_items,
-        eval_fn=eval_fn,
-    )
+    result = fit_stage(TVAE(cfg), data, loss_fn, cfg.train, out, collate_items, eval_fn)
     if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     model = result.model

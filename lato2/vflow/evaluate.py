@@ -12,7 +12,6 @@ import numpy as np
 import torch
 
 from lato2.data.cells import point_cells
-from lato2.data.latent_stats import LatentStats
 from lato2.data.store import SampleStore
 from lato2.flow import generator_for, noise_like
 from lato2.grid import voxelize
@@ -21,19 +20,15 @@ from lato2.metrics.scores import mean_scores as mean_of
 from lato2.utils.seeding import rng_for
 from lato2.vflow.condition import farthest_points
 from lato2.vflow.data import condition_pool
-from lato2.vflow.model import VFlow
 from lato2.vflow.regressor import CellRegressor
-from lato2.vflow.sample import Sampler, decode_latent, generate_vertices, on_cells
+from lato2.vflow.sample import Sampler, VertexModels, decode_latent, generate_vertices, on_cells
 from lato2.vvae.evaluate import score_mesh
-from lato2.vvae.model import VVAE
 
 METRIC_KEYS = ("vertex_precision", "vertex_recall", "vertex_f1", "cd_l1", "hd", "count_rel_err")
 
 
 def evaluate_meshes(
-    vflow: VFlow,
-    vvae: VVAE,
-    stats: LatentStats,
+    models: VertexModels,
     store: SampleStore,
     indices: Sequence[int],
     sampler: Sampler,
@@ -46,12 +41,10 @@ def evaluate_meshes(
         item = store.get(int(i), keys=("points", "normals", "mode", "vertices"))
         n = max(1, round(count_scale * int(item["num_vertices"])))
         pts, nrm = condition_pool(item)
-        cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
-        _, fine, pos = generate_vertices(
-            vflow, vvae, stats, pts, nrm, n, sampler, item["id"], cells
-        )
+        cells = point_cells(item["points"], models.flow.config.latent_res, sampler.dilation)
+        _, fine, pos = generate_vertices(models, pts, nrm, n, sampler, item["id"], cells)
         gt = np.asarray(item["vertices"], np.float64)
-        scores = score_mesh(fine, pos, gt, vvae.fine_res)
+        scores = score_mesh(fine, pos, gt, models.vae.fine_res)
         scores["count_rel_err"] = abs(len(pos) - n) / n
         scores["requested"], scores["generated"] = n, len(pos)
         out.append(scores)
@@ -73,9 +66,7 @@ REFERENCE_KEYS = ("vertex_f1", "cd_l1", "surface_dist")
 
 
 def reference_scores(
-    vflow: VFlow,
-    vvae: VVAE,
-    stats: LatentStats,
+    models: VertexModels,
     store: SampleStore,
     indices: Sequence[int],
     sampler: Sampler,
@@ -95,9 +86,10 @@ def reference_scores(
         other = items[(j + 1) % len(items)]
         gt = np.asarray(item["vertices"], np.float64)
         tree = cKDTree(np.asarray(item["points"], np.float64))
-        refs = _reference_vertices(vflow, vvae, stats, item, other, sampler, regressor)
+        refs = _reference_vertices(models, item, other, sampler, regressor)
+        fine_res = models.vae.fine_res
         for kind, pos in refs.items():
-            scores = score_mesh(voxelize(pos, vvae.fine_res), pos, gt, vvae.fine_res)
+            scores = score_mesh(voxelize(pos, fine_res), pos, gt, fine_res)
             scores["surface_dist"] = float(tree.query(pos)[0].mean()) if len(pos) else 1.0
             rows[kind].append(scores)
     ids = [item["id"] for item in items]
@@ -113,22 +105,21 @@ def reference_scores(
 
 
 def _reference_vertices(
-    vflow: VFlow,
-    vvae: VVAE,
-    stats: LatentStats,
+    models: VertexModels,
     item: dict,
     other: dict,
     sampler: Sampler,
     regressor: CellRegressor | None,
 ) -> dict[str, np.ndarray]:
     """Vertex positions ``[n,3]`` of the flow and of each reference for one store item."""
+    vflow, stats, vvae = models.flow, models.stats, models.vae
     n, key = int(item["num_vertices"]), item["id"]
     pts, nrm = condition_pool(item)
     cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
     count = n if sampler.count_decode else None
 
     def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:  # always on the mesh's own S
-        return generate_vertices(vflow, vvae, stats, p, q, n, sampler, key, cells)[2]
+        return generate_vertices(models, p, q, n, sampler, key, cells)[2]
 
     device = next(vvae.parameters()).device
     mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)

@@ -91,7 +91,7 @@ class VFlow(nn.Module):
             mask = None if bool(pad.valid.all()) else KeyPaddingMask(pad.valid)
         cs = self.rope.angles(cells) if self.rope is not None else None
         for blk in self.blocks:
-            x = blk(x, cond, ctx, mask, ctx_mask, self.rope, cs, c.dense_mask_max_n)
+            x = blk(x, cond, ctx, mask, ctx_mask, cs, c.dense_mask_max_n)
         return from_padded(z_t, self.out(F.layer_norm(x, x.shape[-1:])))
 
     def condition(self, points: Tensor, normals: Tensor | None = None) -> Tensor:

@@ -8,7 +8,7 @@ token, as in training's dropped condition). The result is denormalised with the
 train-split stats the flow was trained on.
 
 This module is the V-Flow's whole inference side: how a flow is sampled (`Sampler`, read
-from params by `sampler_of`), its loading (`load_vflow`), the latent, and its V-VAE
+from params by `sampler_of`), its loading (`VertexModels`), the latent, and its V-VAE
 decoding into vertices (`generate_vertices`). Generation and the `train-vflow` scores both
 call it; it imports no training code, so `lato2 generate` never loads the trainer.
 """
@@ -24,6 +24,7 @@ import torch
 from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import generator_for, guided, noise_like, sample
+from lato2.flow.trained import TrainedFlow, load_trained
 from lato2.nn.io import load_checked
 from lato2.sparse import SparseTensor
 from lato2.vflow.loss import condition_subset
@@ -62,6 +63,18 @@ def sampler_of(params: Params, steps: int | None = None, cfg: float | None = Non
 def load_vflow(directory: str | Path) -> tuple[VFlow, LatentStats]:
     """A `train-vflow` folder's flow and the train-split latent stats it samples in."""
     return load_checked(directory, VFlow), LatentStats.load(directory)
+
+
+VertexModels = TrainedFlow[VFlow, VVAE]
+"""The vertex half's trained models: the V-Flow, the train-split latent statistics it
+samples in, and the V-VAE that decodes its latents into vertices."""
+
+
+def load_vertex_models(vflow_dir: str | Path, vvae_dir: str | Path) -> VertexModels:
+    models = load_trained(VFlow, vflow_dir, VVAE, vvae_dir)
+    if models.vae.config.latent_channels != models.flow.config.latent_channels:
+        raise ValueError(f"{vflow_dir}: the V-Flow and the V-VAE disagree on latent channels")
+    return models
 
 
 def condition_tensors(
@@ -129,9 +142,7 @@ def sample_latent(
 
 @torch.no_grad()
 def generate_vertices(
-    vflow: VFlow,
-    vvae: VVAE,
-    stats: LatentStats,
+    models: VertexModels,
     points: np.ndarray,
     normals: np.ndarray | None,
     num_vertices: int,
@@ -149,13 +160,13 @@ def generate_vertices(
     `lato2.generate.refine.thin` brings back to the count); the V-Flow's count factor is
     ``num_vertices`` either way."""
     if cells is None:
-        cells = PointStructure(sampler.dilation)(points, vflow.config.latent_res)
+        cells = PointStructure(sampler.dilation)(points, models.flow.config.latent_res)
     z = sample_latent(
-        vflow, stats, cells, points, normals, num_vertices,
+        models.flow, models.stats, cells, points, normals, num_vertices,
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
     )  # fmt: skip
     count = num_vertices * oversample if sampler.count_decode else None
-    return (cells, *decode_latent(vvae, z, count))
+    return (cells, *decode_latent(models.vae, z, count))
 
 
 def decode_latent(vvae: VVAE, z: SparseTensor, count: int | None) -> tuple[np.ndarray, np.ndarray]:

@@ -13,13 +13,12 @@ from __future__ import annotations
 import logging
 from functools import partial
 from pathlib import Path
-from typing import Any
 
 from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore
-from lato2.train.latent_stage import train_on_latents
+from lato2.train.latent_stage import LatentStage, require_same, store_latent_res
 from lato2.train.rng import seed_all
 from lato2.train.stage_fit import fit_stage
 from lato2.utils.scores_file import write_scores
@@ -28,8 +27,10 @@ from lato2.vflow.evaluate import evaluate_meshes, mean_scores, reference_scores
 from lato2.vflow.loss import loss_fn
 from lato2.vflow.model import VFlow
 from lato2.vflow.regressor import fit_regressor
-from lato2.vflow.sample import sampler_of
+from lato2.vflow.sample import VertexModels, sampler_of
 from lato2.vvae.model import VVAE
+
+log = logging.getLogger(__name__)
 
 # generation's CD-L1, and decoded vertices against the true ones beside farthest-point thinning
 # of the condition (the no-model reference); the rest: scores.json
@@ -38,35 +39,15 @@ HEADLINE = {
     "vertex_cd_l1": "references.flow.cd_l1",
     "fps_vertex_cd_l1": "references.fps.cd_l1",
 }
-log = logging.getLogger(__name__)
 
 
 def check_models(params: Params, store: SampleStore, vvae: VVAE) -> None:
     cfg = params.vflow
-    if cfg.latent_channels != vvae.config.latent_channels:
-        raise ValueError(
-            f"vflow.latent_channels {cfg.latent_channels} != the V-VAE's "
-            f"{vvae.config.latent_channels}"
-        )
-    res = store.params.get("grid", {}).get("latent_res")
-    if res != cfg.latent_res or vvae.latent_res != cfg.latent_res:
-        raise ValueError(
-            f"vflow.latent_res {cfg.latent_res}: the store has {res}, the V-VAE {vvae.latent_res}"
-        )
-
-
-def train_vflow(
-    latents_path: str | Path,
-    store_path: str | Path,
-    vvae_dir: str | Path,
-    out: str | Path,
-    params: Params,
-) -> dict[str, Any]:
-    """Train (or resume) the V-Flow on the train split's cached latents; val metrics."""
-    return train_on_latents(
-        latents_path, store_path, vvae_dir, out, params, VVAE, params.vflow.num_threads,
-        check_models, _train,
-    )  # fmt: skip
+    require_same({
+        "vflow.latent_channels, the V-VAE's": (cfg.latent_channels, vvae.config.latent_channels),
+        "vflow.latent_res, the store's grid.latent_res": (cfg.latent_res, store_latent_res(store)),
+        "vflow.latent_res, the V-VAE's": (cfg.latent_res, vvae.latent_res),
+    })  # fmt: skip
 
 
 def _train(store: SampleStore, latents: LatentStore, vvae: VVAE, out: Path, params: Params) -> dict:
@@ -75,22 +56,21 @@ def _train(store: SampleStore, latents: LatentStore, vvae: VVAE, out: Path, para
     log.info("train-vflow: %d meshes (%d above max_cells)", len(data), data.skipped)
     stats = LatentStats(latents.stats["vvae_mean"], latents.stats["vvae_std"])
     seed_all(cfg.train.seed, "init")  # same initial weights on every fresh run
-    result = fit_stage(
-        VFlow(cfg),
-        data,
-        loss_fn,
-        cfg.train,
-        out,
-        collate_fn=partial(collate_vflow, res=cfg.latent_res),
-    )
+    collate = partial(collate_vflow, res=cfg.latent_res)
+    result = fit_stage(VFlow(cfg), data, loss_fn, cfg.train, out, collate)
     if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     stats.save(out)
     val = store.split_indices("val")
     sampler = sampler_of(params)
-    results = evaluate_meshes(result.model, vvae, stats, store, val, sampler)
+    models = VertexModels(result.model, stats, vvae)
+    results = evaluate_meshes(models, store, val, sampler)
     regressor = fit_regressor(((m.cells, m.z, m.points, m.normals) for m in data), cfg.latent_res)
-    refs = reference_scores(result.model, vvae, stats, store, val, sampler, regressor)
+    refs = reference_scores(models, store, val, sampler, regressor)
     metrics = {**mean_scores(results), "references": refs}
     write_scores(out, metrics, HEADLINE)
     return metrics
+
+
+train_vflow = LatentStage(VVAE, lambda p: p.vflow.num_threads, check_models, _train)
+"""Train (or resume) the V-Flow on the train split's cached latents; val metrics."""

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
@@ -116,6 +117,74 @@ class UpLevel(nn.Module):
         return x, self.head(x).squeeze(1), ancestor
 
 
+def level_count(c: VVAEConfig, fine_res: int, latent_res: int) -> int:
+    """The decoder's subdivision levels, latent_res * 2^k = fine_res, with the per-level
+    lists of ``c`` checked to have one entry per level plus the latent."""
+    steps = int(round(math.log2(fine_res / latent_res))) if latent_res > 0 else -1
+    if steps < 0 or latent_res * 2**steps != fine_res:
+        raise ValueError(f"fine_res {fine_res} must be latent_res {latent_res} times 2^k")
+    for key in ("focal_level_weights", "prune_thresholds"):
+        n = len(getattr(c, key))
+        if n and n != steps + 1:
+            raise ValueError(f"{key} needs {steps + 1} entries (latent + {steps} levels), got {n}")
+    return steps
+
+
+def vertex_pool(c: VVAEConfig, ratio: int) -> VertexPool | None:
+    """The pool that sums a code per fine vertex cell into its latent cell (``vertex_pool``)."""
+    if not c.vertex_pool:
+        return None
+    return VertexPool(c.latent_channels, ratio, c.sketch_tree, c.sketch_codes == "fourier")
+
+
+def sketch_scale(c: VVAEConfig, steps: int) -> nn.Parameter | None:
+    """Per level, the scale of the matched-filter logit that reads the pool's sketch back.
+    Without the tree code the init shrinks with the number of fine codes a level's voxel
+    sums: a coarse voxel's count is large, and its cross-talk too."""
+    if not c.sketch_readout:
+        return None
+    shrink = 1.0 if c.sketch_tree else 8.0 ** (torch.arange(steps) + 1.0 - steps)
+    return nn.Parameter(SKETCH_SCALE_INIT * torch.ones(steps) * shrink)
+
+
+def posterior_head(c: VVAEConfig) -> nn.Linear:
+    """width -> (mu, logvar) per latent voxel, starting with little posterior noise (std
+    e^-3, `INIT_LOGVAR`); with the vertex pool, mu starts at zero so that the latent starts
+    as the pool's sketch and the encoder adds to it."""
+    head = nn.Linear(c.width, 2 * c.latent_channels)
+    with torch.no_grad():
+        head.weight[c.latent_channels :].zero_()
+        head.bias[c.latent_channels :].fill_(INIT_LOGVAR)
+        if c.vertex_pool:
+            head.weight[: c.latent_channels].zero_()
+            head.bias[: c.latent_channels].zero_()
+    return head
+
+
+def up_levels(c: VVAEConfig, steps: int) -> nn.ModuleList:
+    """The decoder's levels, coarsest first: ``dec_channels(k + 1) -> dec_channels(k)``."""
+
+    def skip(k: int) -> LatentSkip | None:
+        return (
+            LatentSkip(c.width, c.dec_channels(k), scale=2 ** (steps - k))
+            if c.latent_skip
+            else None
+        )
+
+    return nn.ModuleList(
+        UpLevel(
+            c.dec_channels(k + 1),
+            c.dec_channels(k),
+            c.dec_blocks,
+            c.width,
+            c.cross_heads,
+            c.backend,
+            skip(k),
+        )  # fmt: skip
+        for k in reversed(range(steps))
+    )
+
+
 @register_model
 class VVAE(nn.Module):
     def __init__(
@@ -123,40 +192,17 @@ class VVAE(nn.Module):
     ) -> None:
         super().__init__()
         c = self.config = config if config is not None else VVAEConfig()
-        steps = int(round(math.log2(fine_res / latent_res))) if latent_res > 0 else -1
-        if steps < 0 or latent_res * 2**steps != fine_res:
-            raise ValueError(f"fine_res {fine_res} must be latent_res {latent_res} times 2^k")
+        steps = level_count(c, fine_res, latent_res)
         self.fine_res, self.latent_res, self.steps = fine_res, latent_res, steps
-        for key in ("focal_level_weights", "prune_thresholds"):
-            n = len(getattr(c, key))
-            if n and n != steps + 1:
-                raise ValueError(
-                    f"{key} needs {steps + 1} entries (latent + {steps} levels), got {n}"
-                )
         window = c.window if c.attention == "window" else None
-        down = c.vdf_downsample and steps > 0
+        down = c.vdf_downsample and steps > 0  # points pool on the fine grid, convs go down
         self.pool_res = fine_res if down else latent_res
         enc_top = c.enc_channels(steps)
-        self.point_net = PointEncoder(
-            c.point_width, c.enc_channels(0) if down else enc_top, detail=0 if down else steps
-        )
-        self.vertex_pool = (
-            VertexPool(
-                c.latent_channels,
-                fine_res // latent_res,
-                c.sketch_tree,
-                c.sketch_codes == "fourier",
-            )  # fmt: skip
-            if c.vertex_pool
-            else None
-        )
-        # per level: scale of the matched-filter logit that reads the pool's sketch back
-        # (without the tree code the init shrinks with the number of fine codes a level's
-        # voxel sums: a coarse voxel's count is large and its cross-talk too)
-        self.sketch_scale = None
-        if c.sketch_readout:
-            shrink = 1.0 if c.sketch_tree else 8.0 ** (torch.arange(steps) + 1.0 - steps)
-            self.sketch_scale = nn.Parameter(SKETCH_SCALE_INIT * torch.ones(steps) * shrink)
+        # encoder: points -> cells -> (strided convs ->) latent cells -> transformer -> Gaussian
+        first = c.enc_channels(0) if down else enc_top
+        self.point_net = PointEncoder(c.point_width, first, detail=0 if down else steps)
+        self.vertex_pool = vertex_pool(c, fine_res // latent_res)
+        self.sketch_scale = sketch_scale(c, steps)
         self.downs = nn.Sequential(
             *(
                 DownBlock(c.enc_channels(k - 1), c.enc_channels(k), c.enc_blocks, c.backend)
@@ -170,35 +216,18 @@ class VVAE(nn.Module):
         self.enc_pos = PosEmbed(c.width)
         self.encoder = transformer(c.enc_depth, c.width, c.heads, c.mlp_ratio, window)
         self.enc_norm = nn.LayerNorm(c.width)
-        self.to_latent = nn.Linear(c.width, 2 * c.latent_channels)
-        with torch.no_grad():  # start with little posterior noise (std e^-3): see INIT_LOGVAR
-            self.to_latent.weight[c.latent_channels :].zero_()
-            self.to_latent.bias[c.latent_channels :].fill_(INIT_LOGVAR)
-            if c.vertex_pool:  # the latent starts as the pool's sketch; the encoder adds to it
-                self.to_latent.weight[: c.latent_channels].zero_()
-                self.to_latent.bias[: c.latent_channels].zero_()
-
+        self.to_latent = posterior_head(c)
+        # decoder: latent -> transformer -> prune head, then per level subdivide and prune
         self.from_latent = nn.Linear(c.latent_channels, c.width)
         self.dec_pos = PosEmbed(c.width)
         self.decoder = transformer(c.dec_depth, c.width, c.heads, c.mlp_ratio, window)
         self.dec_norm = nn.LayerNorm(c.width)
         self.latent_head = Head(c.width, 1)
-        self.skip_norm = nn.LayerNorm(c.width) if c.skip_source == "latent" else None
+        # the skip reads the latent token before the decoder's transformer, so the decoder's
+        # attention cannot blur the per-cell code
+        self.skip_norm = nn.LayerNorm(c.width)
         self.to_levels = nn.Linear(c.width, c.dec_channels(steps))
-        self.ups = nn.ModuleList(
-            UpLevel(
-                c.dec_channels(k + 1),
-                c.dec_channels(k),
-                c.dec_blocks,
-                c.width,
-                c.cross_heads,
-                c.backend,
-                LatentSkip(c.width, c.dec_channels(k), scale=2 ** (steps - k))
-                if c.latent_skip
-                else None,
-            )
-            for k in reversed(range(steps))
-        )
+        self.ups = up_levels(c, steps)
         self.offset_head = Head(c.dec_channels(0), 3) if c.offset_head else None
         prior_logit = math.log(c.prune_prior / (1.0 - c.prune_prior))
         for head in (self.latent_head, *(up.head for up in self.ups)):
@@ -261,7 +290,7 @@ class VVAE(nn.Module):
         tokens = self.from_latent(z.feats)
         h = self.decoder(self.dec_pos(z.replace(tokens)))
         ctx = h.replace(self.dec_norm(h.feats))
-        skip = ctx if self.skip_norm is None else z.replace(self.skip_norm(tokens))
+        skip = z.replace(self.skip_norm(tokens))
         logits = self.latent_head(ctx).squeeze(1)
         levels = [self._level(ctx, logits, targets, 0, num_vertices)]
         keep = levels[-1].keep
@@ -318,19 +347,10 @@ class VVAE(nn.Module):
         return with_args(self, config=VVAEConfig.model_validate(cfg.model_dump()))
 
     # ------------------------------------------------------------------ both
-    def forward(
-        self,
-        points: Tensor,
-        normals: Tensor,
-        vdf: Tensor,
-        points_batch: Tensor,
-        batch_size: int,
-        support: Tensor | None = None,
-        targets: VertexTargets | None = None,
-        vdf_mode: Tensor | None = None,
-    ) -> VVAEOutput:
-        """Encode, sample (the mean in eval mode), decode."""
-        post = self.encode(points, normals, vdf, points_batch, batch_size, support, vdf_mode)
+    def forward(self, targets: VertexTargets | None = None, **inputs: Any) -> VVAEOutput:
+        """Encode ``inputs`` (`encode`'s arguments, as `lato2.vvae.batch.model_inputs` gives
+        them), sample (the mean in eval mode), decode (teacher-forced on ``targets``)."""
+        post = self.encode(**inputs)
         z = post.sample() if self.training else post.mu
         return VVAEOutput(post, self.decode(z, targets))
 

@@ -59,15 +59,7 @@ def _train_vvae(store_path: str | Path, out: str | Path, params: Params) -> dict
         return mean_scores(evaluate_meshes(net, store, val))
 
     train = train_dataset(store, params.data.use_synthetic)
-    result = fit_stage(
-        model,
-        train,
-        loss_fn,
-        cfg.train,
-        out,
-        collate_fn=collate,
-        eval_fn=eval_fn,
-    )
+    result = fit_stage(model, train, loss_fn, cfg.train, out, collate_fn=collate, eval_fn=eval_fn)
     if result is None:  # another DDP rank: rank 0 writes the outputs
         return {}
     model = result.model
