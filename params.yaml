@@ -331,7 +331,7 @@ generate:
   # and snap again; 0 = off (docs/experiments.md, Session 14)
   spread_iterations: 3
   # the hole closing after the T-Flow (lato2/config/close.py: the rules editing shares);
-  # close_holes false also skips min_normal_agreement and the flips below
+  # close_holes false also skips min_normal_agreement, off_surface and the flips below
   close:
     close_holes: true
     max_hole_edges: 256
@@ -347,6 +347,9 @@ generate:
   # of them (docs/experiments.md, Session 14); 0 = off. After the closing,
   # normal_flip_passes passes of edge flips toward the condition's normals
   min_normal_agreement: 0.4
+  # faces with a point farther from the condition than this x the local point spacing
+  # are left out, so a gap of the cloud stays open (0 = off)
+  off_surface: 1.5
   normal_flip_passes: 4
 # Editing (lato2 stitch / transform-part): the stitching junction, then the holes left after
 # the T-Flow's faces are closed (bridged across inputs, minimum-area triangles)

@@ -217,7 +217,10 @@ def test_generations_closing_keeps_a_cylinders_rims_and_closes_its_hole() -> Non
     pts[:, 2] *= 0.9 / 1.0  # the points span the tube's z range, [-0.45, 0.45]
     out = close_surface(mesh, GenerateConfig(), pts, nrm)
     assert sorted(len(lp) for lp in boundary_loops(out.polygons())) == [16, 16]
-    off = GenerateConfig(close=GenerateConfig().close.model_copy(update={"open_rim_share": 0.0}))
+    no_rim = GenerateConfig(close=GenerateConfig().close.model_copy(update={"open_rim_share": 0.0}))
+    # the caps would span a gap of the points, so the gap rule alone keeps the rims open too
+    assert len(boundary_loops(close_surface(mesh, no_rim, pts, nrm).polygons())) == 2
+    off = no_rim.model_copy(update={"off_surface": 0.0})
     assert boundary_loops(close_surface(mesh, off, pts, nrm).polygons()) == []  # capped
 
 

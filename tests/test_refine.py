@@ -61,7 +61,8 @@ def test_snap_moves_vertices_onto_the_plane_of_the_points() -> None:
 def test_refine_vertices_follows_its_params() -> None:
     rng = np.random.default_rng(2)
     cand = _clumped(rng)
-    pts = np.c_[rng.uniform(-0.5, 0.5, (500, 2)), np.zeros(500)]  # the plane z = 0
+    # the plane z = 0, past the candidates on every side (snapping then moves them along z)
+    pts = np.c_[rng.uniform(-0.7, 0.7, (2000, 2)), np.zeros(2000)]
     paper = GenerateConfig(vertex_oversample=1, snap=False)
     assert np.array_equal(refine_vertices(cand, 40, pts, paper, True), cand)
     full = GenerateConfig(spread_iterations=0)
@@ -73,10 +74,10 @@ def test_refine_vertices_follows_its_params() -> None:
     assert np.array_equal(sp, spread(r, pts, None, 3))
     # count control by the flow alone (no decoded count): nothing to thin, still snapped
     assert len(refine_vertices(cand, 40, pts, full, False)) == len(cand)
-    # a slanted cloud in the cube's corner (x + z = 0.9, x and z up to 0.5): a vertex at
-    # x = 0.5 below it projects to x = 0.55; the refined vertex stays in the cube (the
+    # a slanted cloud through the cube's corner (x + z = 0.9, x from 0.4 to 0.6): a vertex
+    # at x = 0.5 below it projects to x = 0.55; the refined vertex stays in the cube (the
     # T-Flow rejects any other)
-    x = rng.uniform(0.4, 0.5, 300)
+    x = rng.uniform(0.4, 0.6, 300)
     slant = np.c_[x, rng.uniform(-0.2, 0.2, 300), 0.9 - x]
     low = np.array([[0.5, 0.0, 0.3]])
     assert snap_to_points(low, slant)[0, 0] > 0.54
@@ -198,15 +199,19 @@ def test_close_surface_drops_faces_off_the_condition_surface() -> None:
     assert out.num_faces == 16 and not any(p.max() >= 25 for p in out.polygons())
     assert close_surface(mesh, cfg, pts, None).num_faces == 16  # bare XYZ points work too
     # off, or with no condition to judge by, the flap stays
-    off = cfg.model_copy(update={"min_normal_agreement": 0.0})
+    off = cfg.model_copy(update={"min_normal_agreement": 0.0, "off_surface": 0.0})
     assert close_surface(mesh, off, pts, nrm).num_faces == 17
+    # the flap also leaves the points' surface: off_surface alone drops it
+    alone = cfg.model_copy(update={"min_normal_agreement": 0.0})
+    assert close_surface(mesh, alone, pts, nrm).num_faces == 16
     assert close_surface(mesh, cfg).num_faces == 17
     # the default threshold drops the flap too (its mean |cos| is far below 0.4)
     assert close_surface(mesh, _closing(max_hole_edges=8), pts, nrm).num_faces == 16
     # normals that no face agrees with (here: along the plate) drop nothing, not everything
     sideways = np.tile([1.0, 0.0, 0.0], (len(pts), 1))
     assert normal_agreement(mesh, pts, sideways).max() < 0.65
-    assert close_surface(mesh, cfg, pts, sideways).num_faces == 17
+    no_gap_rule = cfg.model_copy(update={"off_surface": 0.0})  # which drops the flap anyway
+    assert close_surface(mesh, no_gap_rule, pts, sideways).num_faces == 17
 
 
 def test_without_unused_drops_only_the_vertices_no_face_uses() -> None:
@@ -260,3 +265,58 @@ def test_snapping_with_normals_keeps_a_thin_part_two_sided() -> None:
     assert np.abs(snap_to_points(v, pts)[:, 2]).max() < 0.002  # PCA: the mid-plane
     s = snap_to_points(v, pts, normals=nrm)
     assert np.allclose(s[:, 2], [0.01, -0.01]) and np.allclose(s[:, :2], v[:, :2])
+
+
+def test_snap_keeps_a_vertex_within_reach_of_the_points_that_place_it() -> None:
+    """Past the end of a strip of points, the plane alone would leave a vertex far off the
+    surface; its offset along the plane is cut to the reach of its nearest points."""
+    rng = np.random.default_rng(3)
+    pts = np.c_[rng.uniform(-0.4, 0.0, 3000), rng.uniform(-0.1, 0.1, 3000), np.zeros(3000)]
+    inside = np.array([[-0.2, 0.0, 0.05]])
+    beyond = np.array([[0.3, 0.0, 0.05]])  # 0.3 past the strip's end at x = 0
+    for normals in (None, np.tile([0.0, 0.0, 1.0], (len(pts), 1))):
+        s_in = snap_to_points(inside, pts, 8, normals)
+        assert np.allclose(s_in, [[-0.2, 0.0, 0.0]])  # a plain projection inside the strip
+        s = snap_to_points(beyond, pts, 8, normals)
+        assert abs(s[0, 2]) < 1e-9  # on the plane
+        gap = np.linalg.norm(pts - s[0], axis=1).min()
+        assert gap < 0.05, gap  # within a neighbourhood of the points, not 0.3 past them
+
+
+def _annulus(n: int = 4000) -> np.ndarray:
+    rng = np.random.default_rng(5)
+    r, a = np.sqrt(rng.uniform(0.2**2, 0.45**2, n)), rng.uniform(0, 2 * np.pi, n)
+    return np.c_[r * np.cos(a), r * np.sin(a), np.zeros(n)]
+
+
+def test_point_support_tells_a_face_across_a_gap_from_one_on_the_surface() -> None:
+    from lato2.topology.off_surface import PointSupport
+
+    support = PointSupport(_annulus())
+    v = np.array([[0.3, 0.0, 0], [0.35, 0.05, 0], [0.3, 0.05, 0],  # on the ring
+                  [-0.15, -0.15, 0], [0.15, -0.15, 0], [0.0, 0.15, 0]])  # over the hole  # fmt: skip
+    faces = [np.array([0, 1, 2]), np.array([3, 4, 5])]
+    assert support.off(v, faces, 1.5).tolist() == [False, True]
+    assert [f.tolist() for f in support.keep(v, faces, 1.5)] == [[0, 1, 2]]
+    assert len(support.keep(v, faces, 0.0)) == 2  # 0: off
+    lifted = v + [0, 0, 0.1]  # the same ring face, a tenth of the box above the points
+    assert support.off(lifted, faces[:1], 1.5).tolist() == [True]
+
+
+def test_close_surface_leaves_a_gap_of_the_condition_open() -> None:
+    """A fan over the annulus's hole spans a gap of the condition: with ``off_surface`` the
+    closing leaves it out (and fills nothing there), without it the fan stays."""
+    pts = _annulus()
+    ring = np.array([[np.cos(a), np.sin(a), 0.0] for a in np.linspace(0, 2 * np.pi, 9)[:-1]])
+    v = np.r_[0.2 * ring, 0.45 * ring, [[0.0, 0.0, 0.0]]]
+    quads = [[i, (i + 1) % 8, 8 + (i + 1) % 8, 8 + i] for i in range(8)]
+    fan = [[16, (i + 1) % 8, i] for i in range(8)]  # over the hole, from a centre vertex
+    mesh = PolyMesh.from_polygons(v, quads + fan)
+    nrm = np.tile([0.0, 0.0, 1.0], (len(pts), 1))
+    cfg = _closing(open_rim_share=0.0)
+    kept = close_surface(mesh, cfg, pts, nrm)
+    assert {tuple(p) for p in kept.polygons()} >= {tuple(q) for q in quads}
+    assert not any(16 in p for p in kept.polygons())  # the fan is gone, nothing refilled
+    assert not any(len(set(p) & set(range(8))) == len(p) for p in kept.polygons())
+    off = cfg.model_copy(update={"off_surface": 0.0})
+    assert sum(16 in p for p in close_surface(mesh, off, pts, nrm).polygons()) == 8

@@ -37,7 +37,7 @@ class GenerateConfig(Section):
     # surface (refine.spread; 0 = off), needs snap
     spread_iterations: int = Field(3, ge=0, le=32)
     # after the T-Flow's faces, the hole closing (lato2.config.close, the rules editing
-    # shares: close.close_holes off skips the two steps below as well); generation has no
+    # shares: close.close_holes off skips the three steps below as well); generation has no
     # parts, so its refill_plain stays false, as it always was
     close: CloseConfig = CloseConfig(refill_plain=False)
     # before the closing, drop the faces whose normal agrees with those of their
@@ -45,6 +45,11 @@ class GenerateConfig(Section):
     # higher, the more vertices lose every face, which the count error pays for (what each
     # value costs: docs/experiments.md, "The dev set, all 37")
     min_normal_agreement: float = Field(0.4, ge=0.0, le=1.0)
+    # leave out the faces (the T-Flow's, fills, fans) with a point farther from the
+    # condition than this x the local point spacing (its snap_neighbours-th neighbour
+    # distance; lato2.topology.off_surface): a gap of the cloud stays open (0 = off; what
+    # each value costs: docs/experiments.md, "Faces that leave the condition")
+    off_surface: float = Field(1.5, ge=0.0)
     # after the closing, passes of edge flips that turn triangle pairs toward the
     # condition's normals (lato2.topology.flips; 0 = off)
     normal_flip_passes: int = Field(4, ge=0, le=32)

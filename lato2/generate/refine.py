@@ -11,9 +11,10 @@ param:
 - ``vertex_oversample`` k: the V-VAE keeps the k·N most probable voxels, and farthest-point
   sampling (`thin`) keeps N of them, spread over what the V-Flow chose. k = 1 is the paper's
   path (the N most probable).
-- ``snap``: every vertex moves onto the plane fitted to its nearest condition points
-  (`snap_to_points`): the condition cloud is the surface that the mesh must lie on. The
-  result is clipped to the cube, the frame of the flows.
+- ``snap``: every vertex moves onto the plane fitted to its nearest condition points, and
+  no farther along it than those points reach (`snap_to_points`): the condition cloud is
+  the surface that the mesh must lie on. The result is clipped to the cube, the frame of
+  the flows.
 - ``spread_iterations``: vertices closer to a neighbour than the local spacing push apart
   along the surface and are snapped again (`spread`), so that clumps open up before the
   T-Flow connects them.
@@ -26,7 +27,10 @@ param:
   ``close.max_hole_edges`` edges closed with minimum-area triangles that cut nothing, and
   ``close.regrow_rounds`` times the faces that block a hole's fill dropped and the hole
   closed again); ``close.centre_fill`` closes what is still open with a fan from a new
-  centre vertex (`lato2.topology.fans`); then triangle pairs are flipped toward the
+  centre vertex, snapped onto the condition (`lato2.topology.fans`); ``off_surface`` leaves
+  out every face, the T-Flow's, a fill or a fan, that leaves the condition's surface
+  (`lato2.topology.off_surface`), so a gap of the cloud (a torus's hole) stays open; then
+  triangle pairs are flipped toward the
   condition's normals (``normal_flip_passes``, `lato2.topology.flips`). A loop that runs
   along the condition's own boundary (``close.open_rim_share`` of its vertices near a point
   whose neighbourhood is a half-disc: `sheet_rim`, `lato2.topology.point_boundary`) is an
@@ -47,6 +51,7 @@ from lato2.mesh.polymesh import PolyMesh
 from lato2.topology.close import half_edges
 from lato2.topology.fans import centre_fans
 from lato2.topology.flips import agreement_at, normal_flips
+from lato2.topology.off_surface import PointSupport
 from lato2.topology.point_boundary import boundary_points, near_points
 from lato2.topology.repair import repair
 from lato2.vflow.condition import farthest_points
@@ -65,9 +70,18 @@ def thin(vertices: np.ndarray, n: int) -> np.ndarray:
 def local_planes(points: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
     """The least-squares plane of each query's ``k`` nearest ``points``: its centre ``[Q,3]``
     and unit normal ``[Q,3]`` (the smallest principal axis of their spread, unsigned)."""
+    return plane_of(nearest(points, queries, k)[1])
+
+
+def nearest(points: np.ndarray, queries: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices ``[Q,k]`` and positions ``[Q,k,3]`` of each query's ``k`` nearest points."""
     k = min(k, len(points))
-    _, idx = cKDTree(points).query(queries, k=k)
-    nb = points[np.asarray(idx).reshape(len(queries), k)]
+    idx = np.asarray(cKDTree(points).query(queries, k=k)[1]).reshape(len(queries), k)
+    return idx, points[idx]
+
+
+def plane_of(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares plane of each row of points ``[Q,k,3]``: centre and unit normal."""
     centre = nb.mean(1)
     d = nb - centre[:, None]
     _, vecs = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
@@ -84,7 +98,10 @@ def snap_to_points(
     """Each vertex projected onto the least-squares plane of its ``k`` nearest ``points``
     (`local_planes`). It needs no normals, so a bare XYZ condition works the same; where the
     k points span no plane (a line, one point) the vertex moves onto their mean along the
-    weakest axis only.
+    weakest axis only. A vertex that the plane puts beyond the points that made it (past a
+    fin's tip, across a gap) would sit off the surface: its offset along the plane is cut to
+    their reach (the distance of the farthest of them from their centre), so it ends at most
+    one neighbourhood past the last point.
 
     With (oriented) ``normals``, the plane is that of the nearest points that face the way
     the nearest one does (cos >= ``facing``): their mean, and their mean normal. On a thin
@@ -97,20 +114,23 @@ def snap_to_points(
     p = np.asarray(points, np.float64).reshape(-1, 3)
     if not len(v) or not len(p):
         return v
+    idx, nb = nearest(p, v, k)
     if normals is None:
-        centre, normal = local_planes(p, v, k)
+        w = np.ones(idx.shape)
+        centre, normal = plane_of(nb)
     else:
-        n = point_normals(p, normals, k)
-        k = min(k, len(p))
-        _, idx = cKDTree(p).query(v, k=k)
-        idx = np.asarray(idx).reshape(len(v), k)
-        nn = n[idx]
+        nn = point_normals(p, normals, k)[idx]
         w = (np.einsum("vkc,vc->vk", nn, nn[:, 0]) >= facing).astype(np.float64)
         w[:, 0] = 1.0  # the nearest point always counts (even with a zero normal)
-        centre = (p[idx] * w[..., None]).sum(1) / w.sum(1, keepdims=True)
+        centre = (nb * w[..., None]).sum(1) / w.sum(1, keepdims=True)
         normal = (nn * w[..., None]).sum(1)
         normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
-    return v - ((v - centre) * normal).sum(1, keepdims=True) * normal
+    out = v - ((v - centre) * normal).sum(1, keepdims=True) * normal
+    reach = (np.linalg.norm(nb - centre[:, None], axis=2) * w).max(1)
+    along = np.linalg.norm(out - centre, axis=1)
+    far = along > reach
+    out[far] = centre[far] + (out[far] - centre[far]) * (reach[far] / along[far])[:, None]
+    return out
 
 
 def spread(
@@ -203,14 +223,18 @@ def refine_vertices(
 ) -> np.ndarray:
     """The V-VAE's decoded ``candidates`` made into the T-Flow's input: thinned to ``n``
     (when ``thin_count``: count control at decoding) and snapped onto ``points`` (with their
-    ``normals`` when the condition has them), then spread where they crowd (`spread`)."""
+    ``normals`` when the condition has them), then spread where they crowd (`spread`); a
+    vertex that lands on another is dropped."""
     v = thin(candidates, n) if thin_count and cfg.vertex_oversample > 1 else candidates
     if not cfg.snap:
         return np.asarray(v)
     # a plane fitted near the cube's faces can carry a vertex just past them (seen on a dev
     # mesh), and the T-Flow takes vertices in [-0.5, 0.5] only
     v = np.clip(snap_to_points(v, points, cfg.snap_neighbours, normals), -0.5, 0.5)
-    return spread(v, points, normals, cfg.spread_iterations, snap_neighbours=cfg.snap_neighbours)
+    v = spread(v, points, normals, cfg.spread_iterations, snap_neighbours=cfg.snap_neighbours)
+    # vertices on one ray past the points' reach end at one place: keep the first of each
+    _, first = np.unique(v, axis=0, return_index=True)
+    return v if len(first) == len(v) else v[np.sort(first)]
 
 
 def sheet_rim(
@@ -250,8 +274,12 @@ def close_surface(
     times, reopened where a fold blocks their fill (`lato2.topology.repair`, over every
     vertex and without parts); with ``cfg.close.centre_fill`` the holes still open get a fan
     from a new centre vertex (`lato2.topology.fans.centre_fans`; the only vertices added,
-    after the others); last, with the points, ``cfg.normal_flip_passes`` passes of
-    `normal_flips`. The given vertices are unchanged."""
+    after the others, snapped onto the condition); last, with the points,
+    ``cfg.normal_flip_passes`` passes of `normal_flips`. With the points and
+    ``cfg.off_surface`` > 0, a face that leaves the condition's surface (`PointSupport.off`:
+    across the hole of a torus, between two fins) is left out wherever it comes from: the
+    T-Flow's before the closing, the fills and fans after it, so such a gap stays open. The
+    given vertices are unchanged."""
     close = cfg.close
     if not close.close_holes or not mesh.num_faces:
         return mesh
@@ -263,14 +291,29 @@ def close_surface(
         score = normal_agreement(mesh, p, nrm, cfg.snap_neighbours)
         if (score >= cfg.min_normal_agreement).any():  # all off: the normals are suspect
             polys = [q for q, s in zip(polys, score, strict=True) if s >= cfg.min_normal_agreement]
+    support = PointSupport(p, cfg.snap_neighbours) if guided and cfg.off_surface > 0 else None
+    if support is not None:
+        polys = support.keep(v, polys, cfg.off_surface)
     every = np.ones(len(v), bool)
     rim = sheet_rim(v, polys, p, normals) if guided and close.open_rim_share > 0 else None
     new, fill = repair(v, [], polys, every, None, close, open_at=rim)
+    if support is not None:
+        fill = support.keep(v, fill, cfg.off_surface)
     if close.centre_fill:
-        extra, fans = centre_fans(
-            v, [*new, *fill], every, close.max_hole_edges, rim, close.open_rim_share
-        )
-        v, fill = np.r_[v, extra], [*fill, *fans]
+
+        def onto_condition(c: np.ndarray) -> np.ndarray:  # a fan follows the surface then
+            return np.clip(snap_to_points(c, p, cfg.snap_neighbours, nrm), -0.5, 0.5)
+
+        # centres on the condition first; where such a fan cuts a face, the plain centroid
+        for place in (onto_condition, None) if guided else (None,):
+            grown = len(v) - len(every)  # the first pass's centres, on no rim
+            every = np.r_[every, np.ones(grown, bool)]
+            rim = None if rim is None else np.r_[rim, np.zeros(grown, bool)]
+            extra, fans = centre_fans(
+                v, [*new, *fill], every, close.max_hole_edges, rim, close.open_rim_share, place
+            )
+            v = np.r_[v, extra]
+            fill = [*fill, *(support.keep(v, fans, cfg.off_surface) if support else fans)]
     out = (
         mesh
         if not fill and len(new) == mesh.num_faces

@@ -6,6 +6,8 @@ after `lato2.topology.repair`; the only vertices a closing adds.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from lato2.mesh.intersect import self_intersecting_mask
@@ -21,6 +23,7 @@ def centre_fans(
     max_hole_edges: int,
     open_at: np.ndarray | None = None,
     open_share: float = 0.5,
+    place: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, list[np.ndarray]]:
     """New vertices ``[M,3]`` and the triangles that close the holes still open after
     `repair`, one fan from a new vertex at each hole's centroid (a Steiner point).
@@ -34,7 +37,9 @@ def centre_fans(
     its triangles cuts a face (pymeshlab's test, with every fan in place: a fan that cuts
     another fan is refused with it) or is degenerate. Fans are wound against their loop, as
     every fill is. The new vertices are numbered from ``len(vertices)`` in loop order.
-    The rims that ``open_at`` marks (an open sheet's boundary, `holes_only`) get no fan."""
+    The rims that ``open_at`` marks (an open sheet's boundary, `holes_only`) get no fan.
+    ``place`` moves the centroids ``[M,3]`` before the test (generation puts them on its
+    condition's surface), so a kept fan cuts nothing where its centre really is."""
     v = np.asarray(vertices, np.float64)
     n = len(v)
     loops = [  # simple loops (`boundary_loops`): a fan never repeats an edge
@@ -44,6 +49,8 @@ def centre_fans(
     if not loops:
         return np.zeros((0, 3)), []
     centres = np.array([v[lp].mean(0) for lp in loops])
+    if place is not None:
+        centres = np.asarray(place(centres), np.float64)
     fans = [
         np.stack([np.roll(lp, -1), lp, np.full(len(lp), n + k)], 1) for k, lp in enumerate(loops)
     ]
