@@ -23,10 +23,11 @@ import yaml
 
 from lato2.config import parse_params
 from lato2.data.store import open_store
+from lato2.flow.trained import load_flow
 from lato2.nn.io import load_checked
 from lato2.nn.token_share import block_token_shares
-from lato2.tflow.connect import load_tflow
 from lato2.tflow.evaluate import by_source, evaluate_meshes
+from lato2.tflow.model import TFlow
 from lato2.tflow.sample import sample_topology
 from lato2.tflow.stage import train_tflow
 from lato2.tvae.model import TVAE
@@ -59,7 +60,7 @@ def main() -> None:
     with torch_threads(a.threads):
         if not a.eval_only:
             train_tflow(b / "latents", b / "samples", b / "tvae", a.out, params)
-        tflow, stats = load_tflow(a.out)
+        tflow, stats = load_flow(TFlow, a.out)
         tvae = load_checked(b / "tvae", TVAE)
         store = open_store(b / "samples")
         val = store.split_indices("val")

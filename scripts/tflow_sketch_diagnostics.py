@@ -22,11 +22,12 @@ import torch
 
 from lato2.data.store import open_store
 from lato2.flow import generator_for, noise_like, sample
+from lato2.flow.trained import load_flow
 from lato2.metrics.sets import set_prf
 from lato2.nn.io import load_checked
 from lato2.nn.masks import AdjacencyMask
 from lato2.tflow.basis import basis_args, latent_basis, neighbour_labels
-from lato2.tflow.connect import load_tflow
+from lato2.tflow.model import TFlow
 from lato2.tflow.occupancy import occupancy_grid
 from lato2.tvae.batch import collate_meshes
 from lato2.tvae.model import TVAE
@@ -46,7 +47,7 @@ def main() -> None:
     store, tvae = open_store(args.store), load_checked(args.tvae, TVAE).eval()
     flow = stats = None
     if args.tflow is not None:
-        flow, stats = load_tflow(args.tflow)
+        flow, stats = load_flow(TFlow, args.tflow)
         flow.eval()
     dim = tvae.config.latent_dim
     rows: dict[str, list[float]] = {}

@@ -19,11 +19,12 @@ import torch
 from lato2.data.latents import open_latents
 from lato2.data.store import open_store
 from lato2.flow import flow_loss, interpolate, velocity_target
+from lato2.flow.trained import load_flow
 from lato2.nn.token_share import block_token_shares
 from lato2.sparse import padding_of
 from lato2.vflow.data import collate_vflow, vflow_mesh
 from lato2.vflow.loss import condition_subset
-from lato2.vflow.sample import load_vflow
+from lato2.vflow.model import VFlow
 
 TIMES = (0.3, 0.6, 0.9)
 
@@ -36,7 +37,7 @@ def main() -> None:
     ap.add_argument("--store", default="build/samples")
     a = ap.parse_args()
     torch.set_num_threads(1)
-    model, _ = load_vflow(a.vflow)
+    model, _ = load_flow(VFlow, a.vflow)
     model.eval()
     c = model.config
     store, latents = open_store(a.store), open_latents(a.latents)

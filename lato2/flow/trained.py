@@ -24,10 +24,14 @@ class TrainedFlow(Generic[F, V]):
     vae: V
 
 
+def load_flow(flow_cls: type[F], flow_dir: str | Path) -> tuple[F, LatentStats]:
+    """A flow stage's folder: the ``flow_cls`` model and the train-split latent stats it
+    samples in, which the stage wrote beside it."""
+    return load_checked(flow_dir, flow_cls), LatentStats.load(flow_dir)
+
+
 def load_trained(
     flow_cls: type[F], flow_dir: str | Path, vae_cls: type[V], vae_dir: str | Path
 ) -> TrainedFlow[F, V]:
-    """The flow in ``flow_dir`` (its ``model.json`` and the stats its stage wrote beside
-    it) and the VAE in ``vae_dir``, each checked to be of the class given."""
-    flow = load_checked(flow_dir, flow_cls)
-    return TrainedFlow(flow, LatentStats.load(flow_dir), load_checked(vae_dir, vae_cls))
+    """`load_flow`, and the VAE in ``vae_dir``, checked to be a ``vae_cls``."""
+    return TrainedFlow(*load_flow(flow_cls, flow_dir), load_checked(vae_dir, vae_cls))

@@ -17,10 +17,9 @@ from lato2.flow.trained import TrainedFlow, load_trained
 from lato2.mesh.normalize import bbox_transform
 from lato2.mesh.points import MESH_FORMATS, load_points, save_mesh
 from lato2.mesh.polymesh import PolyMesh
-from lato2.nn.io import load_checked
 from lato2.sparse.tensor import find_keys
 from lato2.tflow.model import TFlow
-from lato2.tflow.sample import LatentStats, TopologySample, sample_topology, structure_of
+from lato2.tflow.sample import TopologySample, sample_topology, structure_of
 from lato2.topology.faces import recover_faces
 from lato2.tvae.model import TVAE
 from lato2.tvae.pairs import PairScores
@@ -28,10 +27,6 @@ from lato2.tvae.pairs import PairScores
 if TYPE_CHECKING:
     from lato2.config import Params
     from lato2.config.topo import TopoConfig
-
-
-def load_tflow(directory: str | Path) -> tuple[TFlow, LatentStats]:
-    return load_checked(directory, TFlow), LatentStats.load(directory)
 
 
 TopologyModels = TrainedFlow[TFlow, TVAE]

@@ -18,10 +18,10 @@ from typing import Any
 from lato2.config import Params
 from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore, open_store
+from lato2.flow.trained import load_flow
 from lato2.nn.io import load_checked
 from lato2.tflow.anchors import ANCHORS, evaluate_anchor
 from lato2.tflow.basis import basis_args, latent_basis
-from lato2.tflow.connect import load_tflow
 from lato2.tflow.data import PackDataset, collate_packs
 from lato2.tflow.evaluate import by_source, evaluate_meshes, split_by_size
 from lato2.tflow.loss import loss_fn
@@ -137,7 +137,7 @@ def eval_tflow(
 ) -> dict[str, Any]:
     """T-Flow on any store (or one split): ground-truth vertices, or with ``vvae_dir`` the
     V-VAE's reconstruction of them; means written to ``out``."""
-    tflow, stats = load_tflow(checkpoint)
+    tflow, stats = load_flow(TFlow, checkpoint)
     tvae, store = load_checked(tvae_dir, TVAE), open_store(store_path)
     vvae = None if vvae_dir is None else load_checked(vvae_dir, VVAE)
     with torch_threads(params.tflow.num_threads):

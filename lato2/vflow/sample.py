@@ -25,7 +25,6 @@ from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import generator_for, guided, noise_like, sample
 from lato2.flow.trained import TrainedFlow, load_trained
-from lato2.nn.io import load_checked
 from lato2.sparse import SparseTensor
 from lato2.vflow.loss import condition_subset
 from lato2.vflow.model import VFlow
@@ -58,11 +57,6 @@ def sampler_of(params: Params, steps: int | None = None, cfg: float | None = Non
         params.latents.dilation,
         params.generate.count_control == "decode",
     )
-
-
-def load_vflow(directory: str | Path) -> tuple[VFlow, LatentStats]:
-    """A `train-vflow` folder's flow and the train-split latent stats it samples in."""
-    return load_checked(directory, VFlow), LatentStats.load(directory)
 
 
 VertexModels = TrainedFlow[VFlow, VVAE]
