@@ -20,7 +20,13 @@ import numpy as np
 
 from lato2.config import Params
 from lato2.edit.stitch import stitch
-from lato2.generate.pipeline import Generated, Models, finish_surface, sample_vertices
+from lato2.generate.pipeline import (
+    Generated,
+    Models,
+    connect_on,
+    finish_surface,
+    sample_vertices,
+)
 from lato2.grid import voxelize
 from lato2.tflow.connect import connect_loaded
 from lato2.vflow.sample import Sampler
@@ -122,9 +128,7 @@ def generate_parts(
     if connect == "union":
         v = np.concatenate([f.from_part(p) for f, p in zip(frames, pieces, strict=True)])
         v = np.clip(v, -0.5, 0.5)  # a part's decoding may reach just past its box
-        same = tm.flow.config.cg_res == res
-        structure = cells if same else None
-        mesh = connect_loaded(v, tm, params, seed=sampler.seed, structure=structure, key=key)
+        mesh = connect_on(v, cells, models, params, sampler, key)
     else:
         meshes = []
         for j, (f, p) in enumerate(zip(frames, pieces, strict=True)):

@@ -109,15 +109,23 @@ def generate(
     if len(v) < 3:
         raise TooFewVertices(v)
     t0 = time.perf_counter()
-    same_grid = models.topology.flow.config.cg_res == models.vertex.flow.config.latent_res
-    structure = cells if same_grid else None
-    mesh = connect_loaded(
-        v, models.topology, params, seed=sampler.seed, structure=structure, key=key
+    mesh = finish_surface(
+        connect_on(v, cells, models, params, sampler, key), params, points, normals
     )
-    mesh = finish_surface(mesh, params, points, normals)
     seconds["topology"] = time.perf_counter() - t0
     say(f"T-Flow + T-VAE + faces: {mesh.num_faces} faces ({seconds['topology']:.2f} s)")
     return Generated(mesh, cells, seconds)
+
+
+def connect_on(
+    vertices: np.ndarray, cells: np.ndarray, models: Models, params: Params, sampler: Sampler,
+    key: str,
+) -> PolyMesh:  # fmt: skip
+    """The topology half of generation: the T-Flow's polygons on ``vertices``, with c_g from
+    S ``cells`` when the T-Flow's grid is S's (else from the vertices' own cells)."""
+    same_grid = models.topology.flow.config.cg_res == models.vertex.flow.config.latent_res
+    return connect_loaded(vertices, models.topology, params, seed=sampler.seed,
+                          structure=cells if same_grid else None, key=key)  # fmt: skip
 
 
 def sample_vertices(
