@@ -83,17 +83,22 @@ vvae:
   prune_prior: 0.01
   offset_head: true
   vdf_downsample: false
-  vertex_pool: true
-  sketch_readout: true
+  # the hash sketch of the vertices (vertex_pool + sketch_readout) reconstructs best and no
+  # flow could generate it; at this scale the decoder reading the condition's points, with
+  # the latent all but empty (kl_weight 0.1), is what a V-Flow's samples decode best from
+  # (docs/experiments.md, Session 21)
+  vertex_pool: false
+  sketch_readout: false
   sketch_tree: true
   sketch_codes: learned  # or fourier (needs sketch_tree false): smooth codes a flow can average
+  decoder_points: true  # every decoder level reads the surface points in its voxels
   focal_weight: 1.0
   focal_level_weights: []
   focal_gamma_neg: 4.0
   focal_gamma_pos: 1.0
   focal_clip: 0.05
   offset_weight: 1.0
-  kl_weight: 1.0e-06
+  kl_weight: 0.1
   backend: torch
   train_points: 8192
   num_threads: 1
@@ -227,6 +232,7 @@ tflow:
   edge_depth: 2
   centre_tokens: false  # true: the residual stream stays centred per mesh (docs/experiments.md)
   zt_readout: false  # true: the pair head reads z_t (denoising F1 0.98) but samples worse (docs/experiments.md)
+  self_condition: false  # true: it also reads its last guess; samples worse still (docs/experiments.md)
   # dev set (docs/experiments.md, Session 11): 0.4 and the T-VAE's probabilities gave edge /
   # face F1 0.722 / 0.342, CD-L1 0.0242; 0.3 with the flow's weights, weak below 0.35,
   # 0.734 / 0.366 / 0.0197

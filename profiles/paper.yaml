@@ -23,6 +23,8 @@ vvae:
   vertex_pool: false  # needs a raw VDF; the paper's encoder learns it from unit vectors
   sketch_readout: false
   sketch_tree: false
+  decoder_points: false  # ours: the paper's decoder reads only the latent
+  kl_weight: 1.0e-06
   point_width: 128
   enc_base_channels: 64
   enc_max_channels: 512

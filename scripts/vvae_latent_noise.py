@@ -21,19 +21,20 @@ import torch
 from lato2.data.latents import open_latents
 from lato2.data.store import open_store
 from lato2.nn.io import load_checked
-from lato2.sparse import SparseTensor
+from lato2.vflow.data import condition_pool
+from lato2.vflow.sample import decode_latent, on_cells
 from lato2.vvae import encode as vvae_encode
 from lato2.vvae.evaluate import score_mesh
-from lato2.vvae.model import VVAE, decoded_vertices
+from lato2.vvae.model import VVAE
 
 
-def decode_f1(model: VVAE, cells: np.ndarray, z: np.ndarray, gt: np.ndarray) -> float:
-    coords = torch.cat(
-        [torch.zeros(len(cells), 1, dtype=torch.long), torch.from_numpy(cells).long()], 1
-    )
-    st = SparseTensor(coords, torch.from_numpy(z).float(), model.latent_res, 1)
+def decode_f1(model: VVAE, cells: np.ndarray, z: np.ndarray, item: dict) -> float:
+    """Vertex F1 of ``z`` on ``cells``; a ``decoder_points`` V-VAE reads the item's
+    condition points, as at generation."""
+    st = on_cells(cells, torch.from_numpy(z).float(), model.latent_res)
     with torch.no_grad():
-        out = decoded_vertices(model.decode(st), model.fine_res)[0]
+        out = decode_latent(model, st, None, *condition_pool(item))
+    gt = np.asarray(item["vertices"], np.float64)
     return score_mesh(out[0], out[1], gt, model.fine_res)["vertex_f1"]
 
 
@@ -61,13 +62,13 @@ def main() -> None:
         store_lat,
         strict=True,
     ):
-        gt = np.asarray(store.get(int(i), keys=("vertices",))["vertices"], np.float64)
+        item = store.get(int(i), keys=("vertices", "points", "normals", "mode"))
         sizes.append((len(cells), len(scells)))
-        scores["store_support"].append(decode_f1(model, scells, sz, gt))
+        scores["store_support"].append(decode_f1(model, scells, sz, item))
         g = torch.Generator().manual_seed(int(i))
         eps = torch.randn(z.shape, generator=g).numpy()
         for s in sigmas:
-            scores[f"{s}"].append(decode_f1(model, cells, z + s * std * eps, gt))
+            scores[f"{s}"].append(decode_f1(model, cells, z + s * std * eps, item))
     out = {k: float(np.mean(v)) for k, v in scores.items()}
     out["num_meshes"] = len(idx)
     out["mean_cells_points"] = float(np.mean([s[0] for s in sizes]))

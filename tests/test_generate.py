@@ -33,9 +33,10 @@ TFLOW = dict(width=32, heads=2, depth=1, fourier_width=12, cg_channels=8, cg_tok
              latent_dim=6, cg_res=8, steps=3, plot_meshes=1, train=STEPS)  # fmt: skip
 
 
-def _params() -> Params:
+def _params(**vvae: object) -> Params:
     return parse_params(
         {**TINY_PARAMS, "vflow": VFLOW, "tflow": TFLOW,
+         "vvae": {**TINY_PARAMS["vvae"], **vvae},
          # random-weight flows connect at random, and the agreement filter would drop most
          # of those faces with their vertices: off, so that the vertex count can be checked
          "generate": {"split": "val", "gallery_meshes": 2, "poisson_depth": 5,
@@ -87,15 +88,21 @@ def _a_custom_structure_reaches_the_vflow(models_dir: Path, points: np.ndarray, 
     assert len(seen) == 1 and np.array_equal(seen[0], want) and np.array_equal(g.structure, want)
 
 
-def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
-    p = _params()
+# the CPU default: the decoder reads the condition's points (vvae.decoder_points)
+DECODER_POINTS = {"decoder_points": True, "vertex_pool": False, "sketch_readout": False}
+
+
+@pytest.mark.parametrize("vvae", [{}, DECODER_POINTS], ids=["pool", "decoder_points"])
+def test_generate_end_to_end_on_tiny_models(tmp_path: Path, vvae: dict) -> None:
+    p = _params(**vvae)
     store, _, _ = tiny_project(tmp_path, p, latent_std=0.3)
     cache_latents(store, tmp_path / "vvae", tmp_path / "tvae", tmp_path / "lat", p)
     m = train_vflow(tmp_path / "lat", store, tmp_path / "vvae", tmp_path / "vflow", p)
     assert m["num_meshes"] == 1 and 0.0 <= m["vertex_f1"] <= 1.0
     refs = m["references"]
     assert set(refs) == {
-        "flow", "other_condition", "constant", "gaussian", "regressor", "fps", "random"
+        "flow", "posterior", "other_condition", "constant", "gaussian", "regressor", "fps",
+        "random",
     }  # fmt: skip
     assert refs["flow"]["cd_l1"] == pytest.approx(m["cd_l1"])  # the same seeded samples
     assert refs["fps"]["surface_dist"] == 0.0 == refs["random"]["surface_dist"]  # cloud points
@@ -170,7 +177,8 @@ def test_generate_end_to_end_on_tiny_models(tmp_path: Path) -> None:
     assert set(g["quality"]) == {"ours", "truth", "poisson"}
     q = g["quality"]["ours"]
     assert q["non_manifold_edges"] == 0 and q["meshes_non_manifold"] == 0  # manifold by design
-    assert q["components"] >= 1 and q["surface_drift_p99"] is not None
+    if not vvae:  # random weights: the decoder-points models leave their one mesh no face
+        assert q["components"] >= 1 and q["surface_drift_p99"] is not None
     # the truth is reported as it is: an input may be non-manifold (one tiny mesh is)
     assert {"non_manifold_edges", "surface_drift_p99"} <= set(g["quality"]["truth"])
     assert (tmp_path / "g" / "gallery.png").read_bytes()[:4] == b"\x89PNG"

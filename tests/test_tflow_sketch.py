@@ -132,12 +132,16 @@ def test_extended_pair_features_mutual_rank_shared_neighbours_and_normals() -> N
 
 
 def sketch_flow(
-    seed: int = 0, features: str = "basic", readout: bool = False, centre: bool = False
+    seed: int = 0,
+    features: str = "basic",
+    readout: bool = False,
+    centre: bool = False,
+    self_condition: bool = False,
 ) -> TFlow:
     torch.manual_seed(seed)
     cfg = TFlowConfig(**{**TINY, "latent_dim": L}, parametrisation="sketch", edge_hidden=16,
-                      pair_features=features, zt_readout=readout,
-                      centre_tokens=centre)  # fmt: skip
+                      pair_features=features, zt_readout=readout, centre_tokens=centre,
+                      self_condition=self_condition)  # fmt: skip
     return dezero_(TFlow(cfg)).eval()
 
 
@@ -252,6 +256,70 @@ def test_sketch_loss_falls_and_reaches_every_parameter() -> None:
         opt.step()
         first.append(parts["pair_bce"])
     assert np.mean(first[-10:]) < 0.5 * np.mean(first[:5]), (first[:5], first[-10:])
+
+
+def test_self_conditioning_reads_the_guess_per_pair_and_equivariantly() -> None:
+    tvae, m = tiny_tvae(), sketch_flow(readout=True, self_condition=True)
+    v = (np.random.default_rng(3).random((14, 3)) - 0.5).astype(np.float32)
+    z, x, valid = flow_inputs(v, 2)
+    b, t = basis_of(tvae, v), torch.tensor([0.6])
+    none = m(z, t, x, valid, None, None, b, details=True)
+    zero = m(
+        z,
+        t,
+        x,
+        valid,
+        None,
+        None,
+        b,
+        details=True,
+        guess=torch.zeros_like(b.ok, dtype=torch.float32),
+    )
+    torch.testing.assert_close(none.logits, zero.logits)  # no guess yet reads as 0
+    guess = torch.rand(b.ok.shape, generator=torch.Generator().manual_seed(4))
+    out = m(z, t, x, valid, None, None, b, details=True, guess=guess)
+    assert not torch.allclose(out.logits, none.logits)  # the guess reaches the decision
+    junk = guess.masked_fill(~b.ok, 5.0)  # a missing candidate's guess is never read
+    torch.testing.assert_close(m(z, t, x, valid, None, None, b, guess=junk), out.v)
+    perm = torch.randperm(14, generator=torch.Generator().manual_seed(5))
+    bp = basis_of(tvae, v[perm.numpy()])
+    # the candidates of vertex i are its nearest in both orders: the guess moves with them
+    assert torch.equal(perm[bp.nbr[0]], b.nbr[0, perm])
+    out_p = m(z[:, perm], t, x[:, perm], valid, None, None, bp, guess=guess[:, perm])
+    torch.testing.assert_close(out_p, out.v[:, perm], atol=1e-5, rtol=0)
+
+
+def test_self_conditioning_trains_on_its_first_pass_and_samples_on_its_last_step(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from lato2.tflow import loss as loss_mod
+    from lato2.tflow.sample import sample_topology
+
+    tvae, m = tiny_tvae(), sketch_flow(readout=True, self_condition=True).train()
+    batch = collate_flow([fmesh(*grid_mesh(4), tvae, "a"), fmesh(*grid_mesh(5), tvae, "b")], 8)
+    seen: list[torch.Tensor | None] = []
+    real = TFlow.forward
+
+    def spy(self, *a, guess=None, **k):  # noqa: ANN001, ANN202
+        seen.append(guess)
+        return real(self, *a, guess=guess, **k)
+
+    monkeypatch.setattr(TFlow, "forward", spy)
+    monkeypatch.setattr(loss_mod, "SELF_CONDITION_RATE", 1.0)
+    loss, _ = tflow_losses(m, batch, m.config)
+    loss.backward()
+    assert len(seen) == 2 and seen[0] is None and seen[1] is not None
+    assert not seen[1].requires_grad and ((seen[1] > 0) & (seen[1] < 1)).all()
+    monkeypatch.setattr(loss_mod, "SELF_CONDITION_RATE", 0.0)
+    seen.clear()
+    tflow_losses(m, batch, m.config)
+    assert seen == [None]  # the other half of the batches: one pass, no guess
+    seen.clear()
+    ones = np.ones(L, np.float32)
+    stats = LatentStats(0 * ones, ones)
+    v, _ = grid_mesh(4)
+    sample_topology(m.eval(), stats, v, None, 3, 1.0, 0, "a", tvae)
+    assert len(seen) == 3 and seen[0] is None and all(g is not None for g in seen[1:])
 
 
 def test_candidate_pairs_take_the_larger_weight_of_their_two_directions() -> None:

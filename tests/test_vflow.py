@@ -17,8 +17,9 @@ from lato2.data.cells import point_cells
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import guided
 from lato2.grid import voxelize
+from lato2.nn.cell_points import CellCloud, CellPoints
 from lato2.sparse import SparseTensor, from_padded, padding_of, to_padded
-from lato2.vflow.condition import CellPoints, PointCondition, farthest_points
+from lato2.vflow.condition import PointCondition, farthest_points
 from lato2.vflow.data import VFlowBatch
 from lato2.vflow.loss import condition_subset, vflow_loss
 from lato2.vflow.model import VFlow
@@ -107,13 +108,14 @@ def test_cell_point_features_see_only_their_own_cells_points() -> None:
     centre = lambda c: (torch.tensor(c, dtype=torch.float32) + 0.5) / 8 - 0.5  # noqa: E731
     pts = torch.stack([centre([1, 1, 1]), centre([1, 1, 1]) + 0.01, centre([5, 5, 5])])[None]
     nrm = torch.nn.functional.normalize(torch.randn(1, 3, 3), dim=-1)
-    f = enc(x, pts, nrm, None)
+    f = enc(x, CellCloud.of_padded(pts, nrm))
     assert f.shape == (3, 32) and not f[2].abs().sum() > 0  # no point in the third cell
     moved = pts.clone()
     moved[0, 2] += 0.02  # a point of cell (5,5,5) moves inside it: only that row changes
-    g = enc(x, moved, nrm, None)
+    g = enc(x, CellCloud.of_padded(moved, nrm))
     assert torch.equal(g[0], f[0]) and not torch.allclose(g[1], f[1])
-    assert not enc(x, pts, nrm, torch.tensor([False])).abs().sum() > 0  # dropped condition
+    drop = CellCloud.of_padded(pts, nrm, torch.tensor([False]))
+    assert not enc(x, drop).abs().sum() > 0  # dropped condition
 
 
 def test_velocity_is_equivariant_over_cells_and_padding_is_inert() -> None:

@@ -16,6 +16,7 @@ from lato2.config.vvae import VVAEConfig
 from lato2.data import open_store
 from lato2.data.dataset import as_tensors, collate
 from lato2.data.store_write import sample_folders
+from lato2.data.vdf import CONDITION_MODE
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
 from lato2.nn.io import load_model
@@ -23,7 +24,7 @@ from lato2.tvae.stage import torch_threads
 from lato2.vvae.batch import TRAIN_KEYS, model_inputs, subsample_points
 from lato2.vvae.evaluate import METRIC_KEYS, score_mesh
 from lato2.vvae.loss import vvae_loss
-from lato2.vvae.model import VVAE, decoded_vertices
+from lato2.vvae.model import VVAE, decoded_vertices, surface_cloud
 from lato2.vvae.stage import eval_vvae, train_vvae
 from pipeline.cli import app
 
@@ -221,6 +222,7 @@ def test_loss_goes_down(store: Path) -> None:
         {"latent_support": "points"},
         {"vertex_pool": True},
         {"vertex_pool": True, "vdf_downsample": True, "latent_support": "points"},
+        {"decoder_points": True, "vertex_pool": False, "sketch_readout": False},
     ],
 )
 def test_ablation_switches_build_and_run(store: Path, over: dict) -> None:
@@ -235,6 +237,28 @@ def test_ablation_switches_build_and_run(store: Path, over: dict) -> None:
         assert m.offset_head is None
     if not m.config.vdf_downsample:
         assert len(m.downs) == 0 and m.pool_res == LATENT
+
+
+def test_decoder_points_read_each_samples_own_surface_points(store: Path) -> None:
+    m = _model(decoder_points=True).eval()
+    kw, _ = model_inputs(_batch(store), FINE)
+    cloud = surface_cloud(kw)
+    assert len(cloud.points) == int((kw["vdf_mode"] == CONDITION_MODE).sum()) > 0
+    with torch.no_grad():
+        z = m.encode(**kw).mu
+        with pytest.raises(ValueError, match="surface points"):
+            m.decode(z)
+        first = [lv.logits for lv in m.decode(z, cloud=cloud).levels[:1]][0]
+        perm = torch.randperm(len(cloud.points), generator=torch.Generator().manual_seed(2))
+        shuffled = type(cloud)(cloud.points[perm], cloud.normals[perm], cloud.batch[perm])
+        again = m.decode(z, cloud=shuffled).levels[0].logits
+        moved = cloud.points.clone()
+        moved[cloud.batch == 1] += 0.01  # sample 1's surface moves: sample 0 decodes the same
+        other = m.decode(z, cloud=type(cloud)(moved, cloud.normals, cloud.batch)).levels[0]
+    torch.testing.assert_close(again, first, atol=1e-5, rtol=1e-4)
+    rows = z.coords[:, 0] == 0
+    torch.testing.assert_close(other.logits[rows], first[rows])
+    assert not torch.allclose(other.logits[~rows], first[~rows])
 
 
 def test_paper_scale_parameter_count() -> None:

@@ -10,7 +10,6 @@ import torch
 
 from lato2.config import Params
 from lato2.config.tvae import TVAEConfig
-from lato2.config.vvae import VVAEConfig
 from lato2.data.store_write import sample_folders
 from lato2.mesh.normalize import normalize
 from lato2.mesh.obj import load_obj, save_obj
@@ -47,7 +46,7 @@ def tiny_project(root: Path, params: Params, latent_std: float = 0.0) -> tuple[P
     (src / "manifest.csv").write_text("id,source,status\n" + rows)
     sample_folders([src], root / "store", params)
     torch.manual_seed(0)
-    vvae = VVAE(VVAEConfig(**VTINY), 32, 8)
+    vvae = VVAE(params.vvae, params.grid.fine_res, params.grid.latent_res)
     tvae = TVAE(TVAEConfig(**TTINY, latent_dim=6))
     if latent_std:
         with torch.no_grad():

@@ -81,6 +81,11 @@ class TFlowConfig(Section):
     # candidates, so the sample's own choices reach the decision. The class default stays
     # off so that older checkpoints load as trained.
     zt_readout: bool = False
+    # sketch: self-conditioning (Bit Diffusion): the pair head and the tokens also read the
+    # flow's previous guess of each candidate's weight; half the training batches feed it the
+    # flow's own first pass at the same z_t, sampling the last step's guess, so the flow
+    # learns to revise a guess in view of its neighbours' choices. Off: older checkpoints
+    self_condition: bool = False
     # keep the residual stream centred per mesh (each block's output minus the mesh's mean
     # token) and hand the mean input token to the adaLN condition instead: attention then
     # cannot broadcast one pooled vector that swamps every token (docs/experiments.md)

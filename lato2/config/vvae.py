@@ -82,6 +82,10 @@ class VVAEConfig(Section):
     # the sub-cell's position (needs sketch_tree off), whose average over likely sub-cells
     # still decodes near them (lato2.vvae.blocks.fourier_codes)
     sketch_codes: Literal["learned", "fourier"] = "learned"
+    # the decoder also reads, at every level, the surface points inside each voxel (the
+    # condition cloud at generation; lato2.nn.cell_points). Ours, not the paper's: a latent
+    # then has to carry only what the surface does not show of the vertices
+    decoder_points: bool = False
     # loss weights
     focal_weight: float = Field(1.0, ge=0)  # every level's asymmetric focal loss
     focal_level_weights: tuple[float, ...] = ()  # coarse->fine multipliers; () = all 1
@@ -151,6 +155,8 @@ PAPER_SIZES: dict[str, object] = dict(
     vertex_pool=False,  # the paper profile keeps the release's unit VDF
     sketch_readout=False,
     sketch_tree=False,
+    decoder_points=False,  # ours: the paper's decoder reads only the latent
+    kl_weight=1e-6,
     point_width=128,
     enc_base_channels=64,
     enc_max_channels=512,

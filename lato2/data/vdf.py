@@ -25,6 +25,7 @@ from lato2.mesh.errors import DegenerateMeshError
 from lato2.mesh.polymesh import PolyMesh
 
 __all__ = [
+    "CONDITION_MODE",
     "MODES",
     "PSEUDO_THIRD_MODES",
     "DegenerateMeshError",
@@ -37,6 +38,9 @@ MODES: tuple[str, ...] = ("face_area", "face_uniform", "edge_length", "edge_unif
 # modes whose third displacement points at a pseudo-vertex (an edge point's opposite midpoint),
 # not at a mesh vertex; the other slots of every mode are mesh vertices
 PSEUDO_THIRD_MODES: tuple[int, ...] = (MODES.index("edge_length"), MODES.index("edge_uniform"))
+# the mode a condition cloud is drawn like: area-weighted surface points, which a scan also
+# gives; the others are dense where the tessellation is fine or lie on the true edges
+CONDITION_MODE = MODES.index("face_area")
 DEGENERATE_CROSS = 1e-12  # |cross| at or below this: a zero-area triangle (unit-cube space)
 NORMALIZE_EPS = 1e-8  # as the release: d / (|d| + eps)
 

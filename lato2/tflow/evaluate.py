@@ -46,8 +46,9 @@ def evaluate_meshes(
 ) -> list[MeshResult]:
     """Scores of the meshes at store positions ``indices``; c_g from the store's coarse
     structure (``geometry``) or the null token. With ``vvae``, the vertices are the V-VAE's
-    reconstruction from the stored points (paper Table 5 row 3), matched to the true ones by
-    fine cell for the edge and face scores. With ``denoise_t``, no sampling: one step from
+    reconstruction from the stored points (paper Table 5 row 3; at the true count when
+    ``generate.count_control`` is decode, as generation decodes), matched to the true ones
+    by fine cell for the edge and face scores. With ``denoise_t``, no sampling: one step from
     the true latent noised to that time (`denoise_topology`, ground-truth vertices only)."""
     if denoise_t is not None and vvae is not None:
         raise ValueError("denoise_t starts from the true latent: ground-truth vertices only")
@@ -62,7 +63,9 @@ def evaluate_meshes(
         item = store.get(int(i), keys=(*EVAL_KEYS, "coarse_coords", "fine_coords"))
         v, to_gt = np.asarray(item["vertices"], np.float32), None
         if vvae is not None:
-            cells, pos = vvae_vertices(vvae, store, int(i))
+            decode = params.generate.count_control == "decode"
+            count = int(item["num_vertices"]) if decode else None
+            cells, pos = vvae_vertices(vvae, store, int(i), count)
             v, to_gt = pos.astype(np.float32), match_cells(cells, np.asarray(item["fine_coords"]))
         occ = np.asarray(item["coarse_coords"]) if geometry else None
         if denoise_t is None:
@@ -78,13 +81,18 @@ def evaluate_meshes(
     return out
 
 
-def vvae_vertices(vvae: VVAE, store: SampleStore, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """The V-VAE's decoded fine cells ``[n,3]`` and vertex positions ``[n,3]`` of mesh ``i``."""
+def vvae_vertices(
+    vvae: VVAE, store: SampleStore, i: int, count: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The V-VAE's decoded fine cells ``[n,3]`` and vertex positions ``[n,3]`` of mesh ``i``:
+    its ``count`` most probable fine voxels (generation's count control), or its
+    thresholds' choice when None (a decoder that reads the surface and little latent keeps
+    most of the surface's voxels there)."""
     vvae.eval()
     batch = collate([as_tensors(store.get(i, keys=TRAIN_KEYS))])
     device = next(vvae.parameters()).device
     kwargs, _ = model_inputs(to_device(batch, device), vvae.fine_res)
-    return decoded_vertices(vvae(**kwargs).decoded, vvae.fine_res)[0]
+    return decoded_vertices(vvae(**kwargs, num_vertices=count).decoded, vvae.fine_res)[0]
 
 
 def match_cells(pred_cells: np.ndarray, gt_cells: np.ndarray) -> np.ndarray:

@@ -51,7 +51,8 @@ def tflow_losses(
         eps = torch.randn(z.shape, device=dev, dtype=z.dtype)
         drop = torch.rand(b, device=dev) < cfg.cg_dropout
         z_t = interpolate(z, eps, t)
-    out = net(z_t, t, batch.coords, batch.valid, batch.occupancy, drop, batch.basis, details=True)
+    args = (z_t, t, batch.coords, batch.valid, batch.occupancy, drop, batch.basis)
+    out = net(*args, details=True, guess=_first_guess(net, args, cfg))
     if cfg.parametrisation == "velocity":
         target = z if eps is None else velocity_target(z, eps)
         return flow_loss(out.v, target, batch.valid), {}
@@ -62,6 +63,22 @@ def tflow_losses(
         "x0_mse": float(x0.detach()),
         "pair_bce": float(bce.detach()),
     }
+
+
+SELF_CONDITION_RATE = 0.5  # Bit Diffusion's share of batches that see their first pass
+
+
+def _first_guess(net: nn.Module, args: tuple, cfg: TFlowConfig) -> Tensor | None:
+    """Self-conditioning: on ``SELF_CONDITION_RATE`` of the batches the flow's own pair
+    weights from a first pass at the same inputs (no gradient, through the bare module so
+    that DDP sees one forward), else None, as at a sampler's first step."""
+    if not cfg.self_condition or cfg.objective == "regress":
+        return None
+    if float(torch.rand(())) >= SELF_CONDITION_RATE:
+        return None
+    with torch.no_grad():
+        first = unwrap(net)(*args, details=True)
+    return torch.sigmoid(first.logits.float())
 
 
 def _pair_bce(logits: Tensor, labels: Tensor, ok: Tensor) -> Tensor:

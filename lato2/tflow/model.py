@@ -45,6 +45,7 @@ from lato2.tflow.pair_head import PairHead, PairPool
 PRIOR_LOGIT = -2.5  # about 5 true neighbours among 64 candidates: a fresh head predicts that
 T_MIN = 1e-3  # v = (z_t - z0) / max(t, T_MIN): the sampler never asks at t = 0
 READOUT_FEATURES = 2  # zt_readout: a candidate's weight in z_t, and t
+SELF_FEATURES = 1  # self_condition: the previous guess of a candidate's weight
 
 
 @dataclass(frozen=True)
@@ -77,8 +78,10 @@ class TFlow(nn.Module):
         self.evidence: PairPool | None = None
         if c.parametrisation == "sketch":
             nf = num_pair_features(c.pair_features) + (READOUT_FEATURES if c.zt_readout else 0)
+            nf += SELF_FEATURES if c.self_condition else 0
             self.pair_head = PairHead(c.width, c.edge_hidden, c.edge_depth, PRIOR_LOGIT, nf)
-            self.evidence = PairPool(nf, c.width) if c.zt_readout else None
+            pooled = c.zt_readout or c.self_condition
+            self.evidence = PairPool(nf, c.width) if pooled else None
         else:
             self.out = zero_init(nn.Linear(c.width, c.latent_dim))
 
@@ -92,13 +95,16 @@ class TFlow(nn.Module):
         drop_cg: Tensor | None = None,
         basis: LatentBasis | None = None,
         details: bool = False,
+        guess: Tensor | None = None,
     ) -> Tensor | FlowOutput:
         """Velocity ``[B,N,L]`` (0 on padding rows) of ``z_t [B,N,L]`` at times ``t [B]``, for
         vertices ``coords [B,N,3]`` in [-0.5, 0.5] with ``valid [B,N]`` marking real rows.
         ``occupancy``: dense ``[B,1,R,R,R]`` (R = ``cg_res``, see `occupancy_grid`);
         ``drop_cg [B]`` bool: these samples see the null token instead of c_g. ``basis``:
         the batch's `LatentBasis` (sketch parametrisation only). ``details``: the whole
-        `FlowOutput` (the loss needs the clean latent and the pair logits)."""
+        `FlowOutput` (the loss needs the clean latent and the pair logits). ``guess
+        [B,N,K]``: with ``self_condition``, the previous guess of each candidate's weight
+        (None: no guess yet, read as 0)."""
         c = self.config
         self._check(z_t, t, coords, valid, occupancy, drop_cg, basis)
         pad = ~valid[..., None]  # padding rows never reach a valid one, whatever they hold
@@ -106,11 +112,15 @@ class TFlow(nn.Module):
         x = self.z_in(z_t.masked_fill(pad, 0.0)) + self.pos_embed(ij)
         feats = None
         if basis is not None:
-            feats = basis.feats
-            if self.evidence is not None:  # the sample's current choices, per pair and token
+            feats = basis.feats.float()
+            if c.zt_readout:  # the sample's current choices, per pair
                 r = basis.readout(z_t, t)
                 tt = t.to(r.dtype)[:, None, None].expand_as(r)
-                feats = torch.cat([feats.to(r.dtype), r[..., None], tt[..., None]], -1)
+                feats = torch.cat([feats, r[..., None], tt[..., None]], -1)
+            if c.self_condition:  # the flow's previous guess, per pair
+                g = torch.zeros_like(feats[..., 0]) if guess is None else guess.float()
+                feats = torch.cat([feats, (g * basis.ok)[..., None]], -1)
+            if self.evidence is not None:  # ... and pooled per token
                 x = x + self.evidence(feats, basis.ok).to(x.dtype)
         cond = self.t_embed(t)
         if self.pooled is not None:  # the mesh-level part goes to the condition, not the tokens

@@ -73,7 +73,8 @@ def sample_topology(
     last: list[FlowOutput] = []
 
     def velocity(z: Tensor, t: Tensor) -> Tensor:
-        last[:] = [inputs.run(model, z, t.reshape(1))]
+        guess = _guess(model, last[0]) if last else None
+        last[:] = [inputs.run(model, z, t.reshape(1), guess)]
         return last[0].v
 
     if model.config.objective == "regress":  # one pass, no noise: the deterministic baseline
@@ -118,10 +119,18 @@ class _Inputs:
     drop: Tensor | None
     basis: LatentBasis | None
 
-    def run(self, model: TFlow, z: Tensor, t: Tensor) -> FlowOutput:
-        out = model(z, t, self.coords, self.valid, self.occ, self.drop, self.basis, details=True)
+    def run(self, model: TFlow, z: Tensor, t: Tensor, guess: Tensor | None = None) -> FlowOutput:
+        args = (z, t, self.coords, self.valid, self.occ, self.drop, self.basis)
+        out = model(*args, details=True, guess=guess)
         assert isinstance(out, FlowOutput)
         return out
+
+
+def _guess(model: TFlow, last: FlowOutput) -> Tensor | None:
+    """A self-conditioned flow's input at the next step: the last step's pair weights."""
+    if not model.config.self_condition or last.logits is None:
+        return None
+    return torch.sigmoid(last.logits.float())
 
 
 def _inputs(

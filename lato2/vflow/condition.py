@@ -1,5 +1,5 @@
 """Point-cloud condition for the V-Flow: global tokens (farthest-point groups through a
-small PointNet, `PointCondition`) and per-cell point features (`CellPoints`).
+small PointNet, `PointCondition`); the per-cell point features are `lato2.nn.cell_points`.
 
 ``cond_tokens`` centres are picked by farthest-point sampling (deterministic: the first is
 the point farthest from the cloud's mean), each groups its ``cond_group`` nearest points, and
@@ -14,10 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from lato2.grid import voxelize_tensor
 from lato2.nn.layers import FourierEmbed
-from lato2.sparse import SparseTensor
-from lato2.sparse.tensor import find_keys, voxel_keys
 
 # offsets of a group are ~ the FPS spacing (~0.05 of the unit cube for 64 tokens): this
 # brings them to ~O(1) for the MLP
@@ -83,42 +80,3 @@ class PointCondition(nn.Module):
             local = torch.cat([local, gather_rows(normals.float(), knn)], dim=-1)
         h = self.mlp2(F.gelu(self.mlp1(local))).amax(dim=2)  # [B,M,W]
         return self.norm(self.proj(F.gelu(h)) + self.centre(2.0 * centres))
-
-
-class CellPoints(nn.Module):
-    """Per cell of S, the condition points inside it: an MLP on (offset to the cell centre in
-    half-cell units, normal), mean-pooled per cell, projected to the token width; 0 for a
-    cell with no point. Ours, not the paper's: the global tokens above summarise ~1/64 of
-    the surface each, but a V-VAE latent encodes where the surface and its vertices sit
-    *inside* each cell, which only the cell's own points reveal."""
-
-    def __init__(self, width: int, out_dim: int, normals: bool = True) -> None:
-        super().__init__()
-        self.normals = normals
-        self.mlp1 = nn.Linear(6 if normals else 3, width)
-        self.mlp2 = nn.Linear(width, width)
-        self.proj = nn.Linear(width, out_dim)
-
-    def forward(
-        self, x: SparseTensor, points: Tensor, normals: Tensor | None, keep: Tensor | None
-    ) -> Tensor:
-        """Features ``[N,out_dim]`` on the rows of ``x``; samples with ``keep`` False get 0."""
-        b, p, _ = points.shape
-        res = x.res
-        ij = voxelize_tensor(points.reshape(-1, 3), res)
-        owner = torch.arange(b, device=points.device).repeat_interleave(p)
-        keys, order = torch.sort(voxel_keys(x.coords, res))
-        q = torch.cat([owner[:, None], ij], 1)
-        pos, hit = find_keys(keys, voxel_keys(q, res))
-        if keep is not None:
-            hit = hit & keep.index_select(0, owner)
-        centre = (ij.to(points.dtype) + 0.5) / res - 0.5
-        feat = (points.reshape(-1, 3) - centre) * 2.0 * res
-        if self.normals:
-            assert normals is not None
-            feat = torch.cat([feat, normals.reshape(-1, 3).to(feat.dtype)], 1)
-        h = self.mlp2(F.gelu(self.mlp1(feat)))
-        rows = order.index_select(0, pos[hit])
-        total = h.new_zeros(x.num_voxels, h.shape[1]).index_add(0, rows, h[hit])
-        count = h.new_zeros(x.num_voxels).index_add(0, rows, h.new_ones(rows.shape[0]))
-        return self.proj(F.gelu(total / count.clamp_min(1.0)[:, None])) * (count > 0)[:, None]

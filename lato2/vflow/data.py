@@ -25,7 +25,7 @@ from torch.utils.data import Dataset
 from lato2.config.data import SYNTHETIC_ID_PREFIX
 from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore
-from lato2.data.vdf import MODES
+from lato2.data.vdf import CONDITION_MODE
 from lato2.sparse import SparseTensor
 
 
@@ -47,9 +47,6 @@ class VFlowMesh:
     num_vertices: int
     points: np.ndarray  # [P,3] float32 condition pool (`condition_pool`)
     normals: np.ndarray  # [P,3] float32
-
-
-CONDITION_MODE = MODES.index("face_area")
 
 
 def condition_pool(item: dict) -> tuple[np.ndarray, np.ndarray]:

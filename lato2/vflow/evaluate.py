@@ -12,16 +12,25 @@ import numpy as np
 import torch
 
 from lato2.data.cells import point_cells
+from lato2.data.latents import LatentStore
 from lato2.data.store import SampleStore
 from lato2.flow import generator_for, noise_like
 from lato2.grid import voxelize
 from lato2.metrics.scores import by_source
 from lato2.metrics.scores import mean_scores as mean_of
+from lato2.sparse import SparseTensor
 from lato2.utils.seeding import rng_for
 from lato2.vflow.condition import farthest_points
 from lato2.vflow.data import condition_pool
 from lato2.vflow.regressor import CellRegressor
-from lato2.vflow.sample import Sampler, VertexModels, decode_latent, generate_vertices, on_cells
+from lato2.vflow.sample import (
+    Sampler,
+    VertexModels,
+    decode_latent,
+    generate_vertices,
+    on_cells,
+    sample_latent,
+)
 from lato2.vvae.evaluate import score_mesh
 
 METRIC_KEYS = ("vertex_precision", "vertex_recall", "vertex_f1", "cd_l1", "hd", "count_rel_err")
@@ -51,8 +60,10 @@ def evaluate_meshes(
     return out
 
 
-REFERENCES = ("other_condition", "constant", "gaussian", "regressor", "fps", "random")
+REFERENCES = ("posterior", "other_condition", "constant", "gaussian", "regressor", "fps", "random")
 """What a V-Flow score stands beside, each scored as the flow's samples are:
+- ``posterior``: the mesh's cached V-VAE posterior mean, decoded: the ceiling, what a
+  perfect flow would reach (left out when no latent cache is given);
 - ``other_condition``: the flow on the mesh's own S and count, with another val mesh's
   condition (the condition gap: a flow that ignores its condition scores the same);
 - ``constant``: the train-mean latent on every cell of S, decoded;
@@ -71,8 +82,10 @@ def reference_scores(
     indices: Sequence[int],
     sampler: Sampler,
     regressor: CellRegressor | None = None,
+    latents: LatentStore | None = None,
 ) -> dict[str, dict[str, float | int]]:
-    """Per source (``flow`` and each of `REFERENCES`; ``regressor`` only when given), mean
+    """Per source (``flow`` and each of `REFERENCES`; ``regressor`` and ``posterior`` only
+    when their regressor or latent cache is given), mean
     `REFERENCE_KEYS` over the meshes at ``indices``, and the synthetic and real meshes apart
     (`lato2.metrics.scores.by_source`: ``synth_*``, ``real_*``, ``*_num_meshes``).
     ``surface_dist`` is the mean distance of a generated vertex to the nearest stored
@@ -80,13 +93,14 @@ def reference_scores(
     from scipy.spatial import cKDTree
 
     items = [store.get(int(i), keys=("points", "normals", "mode", "vertices")) for i in indices]
-    kinds = [k for k in ("flow", *REFERENCES) if k != "regressor" or regressor is not None]
+    given = {"regressor": regressor is not None, "posterior": latents is not None}
+    kinds = [k for k in ("flow", *REFERENCES) if given.get(k, True)]
     rows: dict[str, list[dict[str, float]]] = {k: [] for k in kinds}
     for j, item in enumerate(items):
         other = items[(j + 1) % len(items)]
         gt = np.asarray(item["vertices"], np.float64)
         tree = cKDTree(np.asarray(item["points"], np.float64))
-        refs = _reference_vertices(models, item, other, sampler, regressor)
+        refs = _reference_vertices(models, item, other, sampler, regressor, latents)
         fine_res = models.vae.fine_res
         for kind, pos in refs.items():
             scores = score_mesh(voxelize(pos, fine_res), pos, gt, fine_res)
@@ -110,6 +124,7 @@ def _reference_vertices(
     other: dict,
     sampler: Sampler,
     regressor: CellRegressor | None,
+    latents: LatentStore | None,
 ) -> dict[str, np.ndarray]:
     """Vertex positions ``[n,3]`` of the flow and of each reference for one store item."""
     vflow, stats, vvae = models.flow, models.stats, models.vae
@@ -118,8 +133,17 @@ def _reference_vertices(
     cells = point_cells(item["points"], vflow.config.latent_res, sampler.dilation)
     count = n if sampler.count_decode else None
 
-    def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:  # always on the mesh's own S
-        return generate_vertices(models, p, q, n, sampler, key, cells)[2]
+    def flow(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The flow's sample for the condition ``p`` (+ ``q``), always on the mesh's own S
+        and decoded on its own surface: only the flow's condition changes."""
+        z = sample_latent(
+            vflow, stats, cells, p, q, n, sampler.steps, sampler.cfg, sampler.seed, key,
+            sampler.rescale,
+        )  # fmt: skip
+        return decode(z)
+
+    def decode(z: SparseTensor) -> np.ndarray:
+        return decode_latent(vvae, z, count, pts, nrm)[1]
 
     device = next(vvae.parameters()).device
     mean = torch.as_tensor(stats.mean, dtype=torch.float32, device=device)
@@ -134,14 +158,18 @@ def _reference_vertices(
     out = {
         "flow": flow(pts, nrm),
         "other_condition": flow(*condition_pool(other)),
-        "constant": decode_latent(vvae, constant, count)[1],
-        "gaussian": decode_latent(vvae, gaussian, count)[1],
+        "constant": decode(constant),
+        "gaussian": decode(gaussian),
         "fps": pts[fps.numpy()].astype(np.float64),
         "random": pts[pick].astype(np.float64),
     }
     if regressor is not None:
         z = torch.as_tensor(regressor.predict(cells, pts, nrm), device=device)
-        out["regressor"] = decode_latent(vvae, on_cells(cells, mean + std * z, res), count)[1]
+        out["regressor"] = decode(on_cells(cells, mean + std * z, res))
+    if latents is not None:
+        lat = latents.get(latents.position(key), keys=("coords", "feats"))
+        feats = torch.as_tensor(np.asarray(lat["feats"], np.float32), device=device)
+        out["posterior"] = decode(on_cells(np.asarray(lat["coords"]), feats, res))
     return out
 
 

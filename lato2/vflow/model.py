@@ -19,6 +19,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from lato2.config.vflow import VFlowConfig
+from lato2.nn.cell_points import CellCloud, CellPoints
 from lato2.nn.cross import null_context
 from lato2.nn.flow_block import FlowBlock
 from lato2.nn.io import register_model
@@ -27,7 +28,7 @@ from lato2.nn.masks import AttnMask, KeyPaddingMask, NeighbourMask
 from lato2.nn.posenc import sincos_3d
 from lato2.nn.timestep import TimestepEmbed
 from lato2.sparse import SparseTensor, from_padded, padding_of, to_padded
-from lato2.vflow.condition import CellPoints, PointCondition
+from lato2.vflow.condition import PointCondition
 
 COUNT_SCALE = 10.0  # c_vn = log2 N enters the MLP as c_vn / 10: ~0.2..1.4 for 4..16k vertices
 
@@ -78,7 +79,8 @@ class VFlow(nn.Module):
         cells = to_padded(z_t, z_t.coords[:, 1:].long())  # [B,L,3]
         h = self.z_in(z_t.feats) + self.pos(sincos_3d(z_t.coords[:, 1:], c.pos_width))
         if self.cell_points is not None and points is not None:
-            h = h + self.cell_points(z_t, points, normals, None if drop is None else ~drop)
+            cloud = CellCloud.of_padded(points, normals, None if drop is None else ~drop)
+            h = h + self.cell_points(z_t, cloud)
         x = to_padded(z_t, h)
         count = torch.log2(num_vertices.float().clamp_min(1.0))[:, None] / COUNT_SCALE
         cond = self.t_embed(t) + self.count_embed(count.to(x.dtype))

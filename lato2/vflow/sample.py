@@ -25,6 +25,7 @@ from lato2.config import Params
 from lato2.data.latent_stats import LatentStats
 from lato2.flow import generator_for, guided, noise_like, sample
 from lato2.flow.trained import TrainedFlow, load_trained
+from lato2.nn.cell_points import CellCloud
 from lato2.sparse import SparseTensor
 from lato2.vflow.loss import condition_subset
 from lato2.vflow.model import VFlow
@@ -160,10 +161,26 @@ def generate_vertices(
         sampler.steps, sampler.cfg, sampler.seed, key, sampler.rescale,
     )  # fmt: skip
     count = num_vertices * oversample if sampler.count_decode else None
-    return (cells, *decode_latent(models.vae, z, count))
+    return (cells, *decode_latent(models.vae, z, count, points, normals))
 
 
-def decode_latent(vvae: VVAE, z: SparseTensor, count: int | None) -> tuple[np.ndarray, np.ndarray]:
+def decode_latent(
+    vvae: VVAE,
+    z: SparseTensor,
+    count: int | None,
+    points: np.ndarray | None = None,
+    normals: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The V-VAE's fine cells ``[n,3]`` and vertex positions ``[n,3]`` of one latent (the
-    ``count`` most probable voxels, or its thresholds' choice when None)."""
-    return decoded_vertices(vvae.eval().decode(z, num_vertices=count), vvae.fine_res)[0]
+    ``count`` most probable voxels, or its thresholds' choice when None). A
+    ``decoder_points`` V-VAE reads the surface ``points`` (+ ``normals``, zeros when None)
+    at every level; any other ignores them."""
+    cloud = None
+    if vvae.config.decoder_points:
+        if points is None:
+            raise ValueError("this V-VAE decodes on the surface points: pass the condition's")
+        p = torch.as_tensor(np.asarray(points, np.float32), device=z.feats.device)
+        n = torch.zeros_like(p) if normals is None else torch.as_tensor(normals).to(p)
+        cloud = CellCloud(p, n, torch.zeros(len(p), dtype=torch.long, device=p.device))
+    decoded = vvae.eval().decode(z, num_vertices=count, cloud=cloud)
+    return decoded_vertices(decoded, vvae.fine_res)[0]

@@ -66,7 +66,7 @@ def _train(store: SampleStore, latents: LatentStore, vvae: VVAE, out: Path, para
     models = VertexModels(result.model, stats, vvae)
     results = evaluate_meshes(models, store, val, sampler)
     regressor = fit_regressor(((m.cells, m.z, m.points, m.normals) for m in data), cfg.latent_res)
-    refs = reference_scores(models, store, val, sampler, regressor)
+    refs = reference_scores(models, store, val, sampler, regressor, latents)
     metrics = {**mean_scores(results), "references": refs}
     write_scores(out, metrics, HEADLINE)
     return metrics

@@ -6,6 +6,12 @@ transformer and a prune head, then per level subdivide x8 -> convs -> prune head
 cross-attention to the latent; at the fine grid an offset head (tanh, half-voxel units).
 Training passes `VertexTargets` (teacher forcing: exactly the true children survive);
 inference keeps sigmoid >= threshold and at least the best child of every parent.
+
+With ``decoder_points`` (the CPU default) every decoder level also reads the surface points
+inside each voxel (`lato2.nn.cell_points`): the face-area points of the encoder's input in
+training, the condition cloud at generation. The latent then only has to carry what the
+surface does not show of the vertices, and a V-Flow that cannot predict more still decodes
+onto the surface (docs/experiments.md, Session 21).
 """
 
 from __future__ import annotations
@@ -19,7 +25,9 @@ import torch
 from torch import Tensor, nn
 
 from lato2.config.vvae import VVAEConfig
+from lato2.data.vdf import CONDITION_MODE
 from lato2.grid import from_offset
+from lato2.nn.cell_points import CellCloud, CellPoints
 from lato2.nn.io import register_model, with_args
 from lato2.nn.posterior import INIT_LOGVAR
 from lato2.sparse import SparseSubdivide, SparseTensor
@@ -95,6 +103,7 @@ class UpLevel(nn.Module):
         heads: int,
         be: str,
         skip: LatentSkip | None,
+        hint: CellPoints | None = None,
     ) -> None:
         super().__init__()
         self.subdivide = SparseSubdivide(c_in, c_out)
@@ -103,13 +112,23 @@ class UpLevel(nn.Module):
         self.blocks = nn.Sequential(*(ResBlock(c_out, be) for _ in range(blocks)))
         self.head = Head(c_out, 1)
         self.cross = CrossBlock(c_out, ctx, math.gcd(c_out, heads))
+        self.hint = hint
 
     def forward(
-        self, x: SparseTensor, tokens: SparseTensor, ancestor: Tensor
+        self,
+        x: SparseTensor,
+        tokens: SparseTensor,
+        ancestor: Tensor,
+        cloud: CellCloud | None = None,
     ) -> tuple[SparseTensor, Tensor, Tensor]:
         """Children of ``x``, their prune logits and their ancestor rows in ``tokens`` (the
-        latent tokens the skip reads)."""
+        latent tokens the skip reads); with a ``hint``, each child also reads the surface
+        points of ``cloud`` inside it."""
         x = self.pos(self.subdivide(x))
+        if self.hint is not None:
+            if cloud is None:
+                raise ValueError("this decoder reads the surface points (decoder_points)")
+            x = x.replace(x.feats + self.hint(x, cloud).to(x.feats.dtype))
         ancestor = ancestor.repeat_interleave(8)
         if self.skip is not None:
             x = self.skip(x, tokens.feats, ancestor)
@@ -180,6 +199,7 @@ def up_levels(c: VVAEConfig, steps: int) -> nn.ModuleList:
             c.cross_heads,
             c.backend,
             skip(k),
+            CellPoints(c.point_width, c.dec_channels(k)) if c.decoder_points else None,
         )  # fmt: skip
         for k in reversed(range(steps))
     )
@@ -232,6 +252,7 @@ class VVAE(nn.Module):
         prior_logit = math.log(c.prune_prior / (1.0 - c.prune_prior))
         for head in (self.latent_head, *(up.head for up in self.ups)):
             nn.init.constant_(head.mlp.fc2.bias, prior_logit)
+        self.hint = CellPoints(c.point_width, c.width) if c.decoder_points else None
 
     # ------------------------------------------------------------------ encoder
     def encode(
@@ -283,11 +304,18 @@ class VVAE(nn.Module):
         z: SparseTensor,
         targets: VertexTargets | None = None,
         num_vertices: int | None = None,
+        cloud: CellCloud | None = None,
     ) -> Decoded:
         """Vertex voxels of latent ``z``; with ``targets``, teacher forcing. ``num_vertices``:
         count control at decoding (`_count_keep`), each sample's ``num_vertices`` most
-        probable fine voxels instead of the thresholds' choice."""
+        probable fine voxels instead of the thresholds' choice. ``cloud``: the surface
+        points a ``decoder_points`` decoder reads at every level (the condition's, at
+        generation; `surface_cloud` of the encoder's inputs, in training)."""
         tokens = self.from_latent(z.feats)
+        if self.hint is not None:
+            if cloud is None:
+                raise ValueError("this decoder reads the surface points (decoder_points)")
+            tokens = tokens + self.hint(z, cloud).to(tokens.dtype)
         h = self.decoder(self.dec_pos(z.replace(tokens)))
         ctx = h.replace(self.dec_norm(h.feats))
         skip = z.replace(self.skip_norm(tokens))
@@ -297,7 +325,7 @@ class VVAE(nn.Module):
         x = ctx.replace(self.to_levels(ctx.feats)).prune(keep)
         ancestor = torch.nonzero(keep).flatten()  # its latent token row (in ctx and skip)
         for k, up in enumerate(self.ups):
-            x, logits, ancestor = up(x, skip, ancestor)
+            x, logits, ancestor = up(x, skip, ancestor, cloud)
             if self.sketch_scale is not None:
                 logits = logits + self._sketch_logits(k, x.coords, z.feats, ancestor)
             levels.append(self._level(x, logits, targets, len(levels), num_vertices))
@@ -347,12 +375,32 @@ class VVAE(nn.Module):
         return with_args(self, config=VVAEConfig.model_validate(cfg.model_dump()))
 
     # ------------------------------------------------------------------ both
-    def forward(self, targets: VertexTargets | None = None, **inputs: Any) -> VVAEOutput:
+    def forward(
+        self,
+        targets: VertexTargets | None = None,
+        num_vertices: int | None = None,
+        **inputs: Any,
+    ) -> VVAEOutput:
         """Encode ``inputs`` (`encode`'s arguments, as `lato2.vvae.batch.model_inputs` gives
-        them), sample (the mean in eval mode), decode (teacher-forced on ``targets``)."""
+        them), sample (the mean in eval mode), decode (teacher-forced on ``targets``; with
+        ``num_vertices``, count control, as generation decodes)."""
         post = self.encode(**inputs)
         z = post.sample() if self.training else post.mu
-        return VVAEOutput(post, self.decode(z, targets))
+        cloud = surface_cloud(inputs) if self.hint is not None else None
+        return VVAEOutput(post, self.decode(z, targets, num_vertices, cloud))
+
+
+def surface_cloud(inputs: dict[str, Any]) -> CellCloud:
+    """The decoder's surface points among the encoder's inputs: those sampled by face area,
+    the condition pool a generated mesh's cloud is drawn like (`lato2.vflow.data`), never
+    the edge-mode points, which lie on the true edges."""
+    mode = inputs.get("vdf_mode")
+    if mode is None:
+        raise ValueError("decoder_points needs vdf_mode (the store's per-point 'mode')")
+    keep = mode == CONDITION_MODE
+    if not bool(keep.any()):
+        keep = torch.ones_like(keep)
+    return CellCloud(inputs["points"][keep], inputs["normals"][keep], inputs["points_batch"][keep])
 
 
 def _force_best(keep: Tensor, logits: Tensor, x: SparseTensor, per_parent: bool) -> Tensor:
