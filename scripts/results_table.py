@@ -110,6 +110,7 @@ STAGES = (
         (("V-Flow", ""),),
         {
             "flow": "V-Flow (the references' scorer)",
+            "posterior": "ceiling: the mesh's cached posterior mean, decoded",
             "other_condition": "reference: the flow given another mesh's condition",
             "constant": "reference: the train-mean latent, decoded",
             "gaussian": "reference: a draw of the train latent statistics, decoded",

@@ -11,7 +11,7 @@ With ``decoder_points`` (the CPU default) every decoder level also reads the sur
 inside each voxel (`lato2.nn.cell_points`): the face-area points of the encoder's input in
 training, the condition cloud at generation. The latent then only has to carry what the
 surface does not show of the vertices, and a V-Flow that cannot predict more still decodes
-onto the surface (docs/experiments.md, Session 21).
+onto the surface (docs/experiments.md).
 """
 
 from __future__ import annotations
