@@ -181,6 +181,6 @@ def decode_latent(
             raise ValueError("this V-VAE decodes on the surface points: pass the condition's")
         p = torch.as_tensor(np.asarray(points, np.float32), device=z.feats.device)
         n = torch.zeros_like(p) if normals is None else torch.as_tensor(normals).to(p)
-        cloud = CellCloud(p, n, torch.zeros(len(p), dtype=torch.long, device=p.device))
+        cloud = CellCloud.of_padded(p[None], n[None])
     decoded = vvae.eval().decode(z, num_vertices=count, cloud=cloud)
     return decoded_vertices(decoded, vvae.fine_res)[0]

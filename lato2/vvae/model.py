@@ -125,9 +125,7 @@ class UpLevel(nn.Module):
         latent tokens the skip reads); with a ``hint``, each child also reads the surface
         points of ``cloud`` inside it."""
         x = self.pos(self.subdivide(x))
-        if self.hint is not None:
-            if cloud is None:
-                raise ValueError("this decoder reads the surface points (decoder_points)")
+        if self.hint is not None:  # `VVAE.decode` has checked that the cloud is given
             x = x.replace(x.feats + self.hint(x, cloud).to(x.feats.dtype))
         ancestor = ancestor.repeat_interleave(8)
         if self.skip is not None:
